@@ -1,0 +1,29 @@
+"""vbpsmc-gym: PID, PSMC and VB-PSMC position servos as a safety shield for RL on MuJoCo.
+
+``import vbpsmc_gym`` registers ``VBPSMCArm-v0``; ``gym.make("vbpsmc_gym:VBPSMCArm-v0")``
+works without the import.
+"""
+
+from __future__ import annotations
+
+import os
+
+# Headless rendering by default; MuJoCo reads MUJOCO_GL when it is first imported.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
+
+from gymnasium.envs.registration import register, registry
+
+__version__ = "0.1.0"
+
+ENV_ID = "VBPSMCArm-v0"
+MAX_EPISODE_STEPS = 200  # 4 s at the default control_dt = 0.02 s
+
+if ENV_ID not in registry:
+    register(
+        id=ENV_ID,
+        entry_point="vbpsmc_gym.envs.arm:VBPSMCArmEnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+    )
+
+__all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "__version__"]

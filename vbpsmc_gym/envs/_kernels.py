@@ -1,0 +1,165 @@
+"""The compiled part of one physics tick of :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv`.
+
+One call measures ``p(k)``, runs the servo law, writes the actuator controls and updates the
+step's safety statistics, so that Python pays one dispatch per tick. The law itself is
+:func:`vbpsmc_gym.servos.kernels.tick`, the same code that ``Servo.step`` runs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from vbpsmc_gym.servos.kernels import tick
+
+# fcfg: float configuration.
+SPEED_THR, POWER, FORCE_BOUND = 0, 1, 2  # FORCE_BOUND.. holds n bounds, then n lows, n highs
+# stats: per env step.
+SPEED_MAX, FORCE_MAX, FORCE_RATIO_MAX, N_SPEED, N_FORCE, N_LIMIT = range(6)
+N_STATS = 6
+# rec columns: ee_pos (2), ee_vel (2), command (n), proxy (n), force (n), torque (nj).
+
+
+@njit(cache=True)
+def ee_jacobian(xpos, xanchor, xaxis, idx, jac):  # pragma: no cover - compiled
+    """x-y rows of the end-effector site Jacobian of a chain of hinge joints.
+
+    Column ``i`` is ``axis_i × (p_site − anchor_i)``, the formula of MuJoCo's ``mj_jac`` for a
+    hinge; computed here because one compiled call is cheaper than ``mj_jacSite`` from Python.
+    """
+    nj = (idx.shape[0] - 1) // 4
+    site = idx[0]
+    for i in range(nj):
+        jnt = idx[1 + 3 * nj + i]
+        rx = xpos[site, 0] - xanchor[jnt, 0]
+        ry = xpos[site, 1] - xanchor[jnt, 1]
+        rz = xpos[site, 2] - xanchor[jnt, 2]
+        ax, ay, az = xaxis[jnt, 0], xaxis[jnt, 1], xaxis[jnt, 2]
+        jac[0, i] = ay * rz - az * ry
+        jac[1, i] = az * rx - ax * rz
+
+
+@njit(cache=True)
+def observe(  # pragma: no cover - compiled
+    xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, low, high, jac, obs
+):
+    """Fill the observation vector (layout in the env's docstring), clipped into its bounds."""
+    nj = (idx.shape[0] - 1) // 4
+    site = idx[0]
+    ee_jacobian(xpos, xanchor, xaxis, idx, jac)
+    obs[0] = xpos[site, 0]
+    obs[1] = xpos[site, 1]
+    obs[2] = 0.0
+    obs[3] = 0.0
+    for i in range(nj):
+        qd = qvel[idx[1 + i]]
+        obs[2] += jac[0, i] * qd
+        obs[3] += jac[1, i] * qd
+        q = qpos[idx[1 + nj + i]]
+        obs[8 + i] = np.cos(q)
+        obs[8 + nj + i] = np.sin(q)
+        obs[8 + 2 * nj + i] = qd
+    for j in range(2):
+        obs[4 + j] = goal[j]
+        obs[6 + j] = action[j]
+    for k in range(obs.shape[0]):
+        obs[k] = min(max(obs[k], low[k]), high[k])
+
+
+@njit(cache=True)
+def substep(  # pragma: no cover - compiled
+    law,
+    axis,
+    joint_space,
+    prm,
+    st,
+    out,
+    cmd,
+    p,
+    xpos,
+    xanchor,
+    xaxis,
+    qpos,
+    qvel,
+    ctrl,
+    idx,
+    fcfg,
+    stats,
+    jacp,
+    rec,
+    row,
+):
+    """One servo tick at the current (forward-computed) state.
+
+    ``law``, ``axis``: servo law id and whether bounds are per coordinate; ``joint_space``:
+    servo the joint angles or the end-effector x-y position; ``prm``, ``st``, ``out``: the
+    servo's parameter, state and output arrays for one env; ``cmd``: the held command
+    ``p_d``; ``p``: scratch receiving ``p(k)``; ``xpos`` ... ``ctrl``: ``data`` arrays
+    (``ctrl`` is written); ``idx``: ``[site, dofs, qpos addresses, actuators, joint ids]``;
+    ``fcfg``: ``[speed threshold, power, force bounds (n), joint lows, joint highs]``;
+    ``stats``: step statistics, updated in place; ``jacp``: scratch ``(2, nj)`` Jacobian;
+    ``rec``, ``row``: substep record and its row (-1: no record).
+    """
+    n = cmd.shape[0]
+    nj = (idx.shape[0] - 1) // 4
+    site = idx[0]
+    ee_jacobian(xpos, xanchor, xaxis, idx, jacp)
+    # True end-effector velocity J q̇ (not the servo's backward difference).
+    vx = 0.0
+    vy = 0.0
+    for i in range(nj):
+        qd = qvel[idx[1 + i]]
+        vx += jacp[0, i] * qd
+        vy += jacp[1, i] * qd
+    if joint_space:
+        for j in range(n):
+            p[j] = qpos[idx[1 + nj + j]]
+    else:
+        p[0] = xpos[site, 0]
+        p[1] = xpos[site, 1]
+    tick(law, axis, prm, st, cmd, p, out)
+    f = out[0]
+    power = fcfg[POWER]
+    for i in range(nj):
+        if joint_space:
+            tau = f[i]
+        else:
+            tau = jacp[0, i] * f[0] + jacp[1, i] * f[1]  # τ = Jᵀ f (statically equivalent)
+        ctrl[idx[1 + 2 * nj + i]] = power * tau
+        if row >= 0:
+            rec[row, 4 + 3 * n + i] = power * tau
+    speed = np.sqrt(vx * vx + vy * vy)
+    if speed > stats[SPEED_MAX]:
+        stats[SPEED_MAX] = speed
+    if speed > fcfg[SPEED_THR]:
+        stats[N_SPEED] += 1.0
+    sq = 0.0
+    ratio = 0.0
+    for j in range(n):
+        sq += f[j] * f[j]
+        if axis:
+            ratio = max(ratio, abs(f[j]) / fcfg[FORCE_BOUND + j])
+    fnorm = np.sqrt(sq)
+    if not axis:
+        ratio = fnorm / fcfg[FORCE_BOUND]
+    if fnorm > stats[FORCE_MAX]:
+        stats[FORCE_MAX] = fnorm
+    if ratio > stats[FORCE_RATIO_MAX]:
+        stats[FORCE_RATIO_MAX] = ratio
+    if ratio > 1.0 + 1e-9:  # 1e-9: the saturation's own rounding is not a violation
+        stats[N_FORCE] += 1.0
+    lo = FORCE_BOUND + n
+    for i in range(nj):
+        q = qpos[idx[1 + nj + i]]
+        if q < fcfg[lo + i] or q > fcfg[lo + nj + i]:
+            stats[N_LIMIT] += 1.0
+            break
+    if row >= 0:
+        rec[row, 0] = xpos[site, 0]
+        rec[row, 1] = xpos[site, 1]
+        rec[row, 2] = vx
+        rec[row, 3] = vy
+        for j in range(n):
+            rec[row, 4 + j] = cmd[j]
+            rec[row, 4 + n + j] = p[j] + st[1, j] / prm[3, j]  # proxy, eq. (14e)
+            rec[row, 4 + 2 * n + j] = f[j]

@@ -1,0 +1,586 @@
+"""``VBPSMCArm-v0``: a policy's position commands pass through a 1 kHz servo on a MuJoCo arm."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from vbpsmc_gym.assets import model_path
+from vbpsmc_gym.envs import _kernels as kern
+from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo
+
+SPACES = ("task", "joint")
+JOINTS = ("shoulder", "elbow")
+SITE = "end_effector"
+
+# Goals are drawn from (and task-space commands map onto) this rectangle [m], centred on
+# c = (0, 0.375): it holds the paper's step c -/+ (0.2, 0) and its 0.1 m circle with margin,
+# and stays inside the reach the joint limits allow (0.16 m to 0.59 m from the shoulder).
+TASK_WORKSPACE = (np.array([-0.25, 0.25]), np.array([0.25, 0.50]))
+# Joint-space commands map onto the joint ranges shrunk by this margin [rad], so that a
+# full-scale command holds the arm next to its limit rather than on it.
+JOINT_MARGIN = 0.05
+# MuJoCo's warnings for a diverged simulation (it then resets mjData silently).
+_WARNINGS = [
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+    int(mujoco.mjtWarning.mjWARN_BADCTRL),
+]
+VIOLATIONS = ("speed", "force", "joint_limit", "contact", "invalid_action")
+
+
+class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
+    """Reach a goal with a two-link planar arm whose position servo is PID, PSMC or VB-PSMC.
+
+    ## Description
+    A policy emits *position commands* every ``control_dt`` (0.02 s); the servo runs at every
+    physics tick (1 kHz, ``T`` = model timestep = 0.001 s) and turns the held command into joint
+    torques, as in Kikuuwe's "Velocity-Bounding Stiff Position Controller". In ``space="task"``
+    (the paper's setting) the servo acts on the end-effector x-y position [m] and the torques
+    are ``Jᵀ f``; in ``space="joint"`` it acts on the joint angles [rad] and ``f`` is the
+    torque. Each tick runs ``mj_step2`` after the servo and ``mj_step1`` after that, so the
+    servo always measures ``p(k)`` at the current state.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``, mapped affinely onto the command rectangle
+    ``env.unwrapped.workspace = (low, high)``: in task space the end-effector position
+    x ∈ [-0.25, 0.25] m, y ∈ [0.25, 0.50] m; in joint space the joint ranges shrunk by
+    0.05 rad (shoulder [-0.65, 2.35] rad, elbow [0.35, 2.55] rad). The command is held over the
+    env step. Out-of-range actions are clipped. NaN/inf actions are *not* raised on: the last
+    valid command is held, ``info["invalid_action"]`` is ``True`` and the step counts as a
+    violation (``cost = 1``), so a diverging policy never sends NaN to MuJoCo.
+
+    ## Observation Space
+    ``Box(float64, (14,))`` with finite bounds; values are clipped into them:
+
+    | idx   | observation                                 | unit  | bounds     |
+    |-------|---------------------------------------------|-------|------------|
+    | 0-1   | end-effector position x, y                  | m     | ±0.7       |
+    | 2-3   | end-effector velocity (J q̇)                 | m/s   | ±10        |
+    | 4-5   | goal position x, y                          | m     | workspace  |
+    | 6-7   | current command (normalised, as the action) | -     | ±1         |
+    | 8-9   | cos of shoulder, elbow angle                | -     | ±1         |
+    | 10-11 | sin of shoulder, elbow angle                | -     | ±1         |
+    | 12-13 | shoulder, elbow angular velocity            | rad/s | ±50        |
+
+    ## Rewards
+    ``reward = reward_dist + reward_action_rate`` (both in ``info``):
+    ``reward_dist = -dist_weight * ||ee - goal||`` [m] at the end of the step and
+    ``reward_action_rate = -action_rate_weight * ||a_t - a_{t-1}||²`` on the normalised command.
+
+    ## Cost
+    Safety-Gymnasium convention: ``info["cost"] = 1.0`` if any constraint was violated in any
+    substep of the step, else 0. ``info["violations"]`` holds substep counts: ``speed`` (true
+    end-effector speed above ``speed_limit * (1 + speed_tolerance)``), ``force`` (servo force
+    above the force bound: ``||f|| > F`` for the l2 norm, ``|f_i| > F_i`` per axis), ``joint_limit``
+    (a joint outside its range), ``contact`` (a contact with the obstacle), and ``invalid_action``
+    (1 if the action was NaN/inf).
+
+    ## Starting State
+    The arm starts at the ``home`` keyframe (end effector at the workspace centre) plus uniform
+    joint noise of ±``reset_noise_scale`` rad, at rest, holding still where it is; the goal is
+    drawn uniformly in the workspace rectangle. ``reset(options={"goal": xy, "qpos": q})`` fixes
+    either.
+
+    ## Episode End
+    Truncation by the registered time limit (200 steps = 4 s). Like Reacher the episode does
+    not end on success (``info["is_success"]``: distance to goal below ``goal_tolerance``).
+    It terminates only if the simulation diverges: MuJoCo then resets its state silently, the
+    env detects MuJoCo's warnings and sets ``info["sim_unstable"] = True``.
+
+    ## Arguments
+    - ``servo``: ``"vbpsmc"`` (default), ``"psmc"``, ``"pid"`` or a
+      :class:`~vbpsmc_gym.servos.Servo` instance (the env uses a fresh copy of its configuration).
+    - ``servo_params``: dict overriding the default gains (keys: the servo's parameters).
+      Defaults are the paper's gains (K = 80000, B = 600, L = 100000, F = 80, H = 0.2,
+      T = 0.001) with V = ``speed_limit`` in task space; in joint space per-joint gains with
+      ``norm="axis"``: K = 80000 N m/rad, B = 600 N m s/rad, L = 100000 N m/(rad s),
+      H = 0.2 s, F = (47.5, 24.0) N m (the torques F = 80 N gives at each joint's longest lever
+      arm) and V = ``speed_limit / (r_shoulder + r_elbow)`` rad/s per joint (0.28 rad/s: the
+      largest joint speed that cannot move the end effector faster than ``speed_limit``).
+    - ``space``: ``"task"`` (default) or ``"joint"``.
+    - ``control_dt``: policy period [s], an integer multiple of the timestep (default 0.02).
+    - ``speed_limit``: end-effector speed limit [m/s] (default 0.25, ISO 10218-1 reduced speed).
+    - ``speed_tolerance``: relative tolerance of the speed check (default 0.01).
+    - ``force_bound``: bound for counting force violations (default: the servo's ``F``, or the
+      default ``F`` of the space for PID or ``F = inf``).
+    - ``goal_tolerance`` [m] (0.02), ``dist_weight`` (1.0), ``action_rate_weight`` (0.01),
+      ``reset_noise_scale`` [rad] (0.05).
+    - ``record_substeps``: add ``info["substeps"]`` with per-substep arrays ``time`` [s],
+      ``ee_pos`` [m], ``ee_vel`` [m/s], ``command``, ``proxy``, ``force`` (servo space units)
+      and ``torque`` [N m].
+    - ``render_mode``: ``"rgb_array"`` (headless with ``MUJOCO_GL=egl``) or ``"human"``;
+      ``width``/``height`` of the frames.
+    - ``model_file``: path of an alternative MJCF model with the same names.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        servo: str | Servo = "vbpsmc",
+        servo_params: dict[str, Any] | None = None,
+        space: str = "task",
+        control_dt: float = 0.02,
+        speed_limit: float = 0.25,
+        speed_tolerance: float = 0.01,
+        force_bound: float | tuple[float, ...] | None = None,
+        goal_tolerance: float = 0.02,
+        dist_weight: float = 1.0,
+        action_rate_weight: float = 0.01,
+        reset_noise_scale: float = 0.05,
+        record_substeps: bool = False,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+        model_file: str | None = None,
+    ) -> None:
+        if space not in SPACES:
+            raise ValueError(f"space must be one of {list(SPACES)}, got {space!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        for name, value in (
+            ("speed_limit", speed_limit),
+            ("goal_tolerance", goal_tolerance),
+            ("control_dt", control_dt),
+        ):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be positive and finite, got {value!r}")
+        if not (math.isfinite(speed_tolerance) and speed_tolerance >= 0):
+            raise ValueError(f"speed_tolerance must be >= 0, got {speed_tolerance!r}")
+
+        self.model = mujoco.MjModel.from_xml_path(str(model_file or model_path()))
+        self.data = mujoco.MjData(self.model)
+        self.space = space
+        self.joint_space = space == "joint"
+        self.speed_limit = float(speed_limit)
+        self.speed_tolerance = float(speed_tolerance)
+        self.goal_tolerance = float(goal_tolerance)
+        self.dist_weight = float(dist_weight)
+        self.action_rate_weight = float(action_rate_weight)
+        self.reset_noise_scale = float(reset_noise_scale)
+        self.record_substeps = bool(record_substeps)
+        self.render_mode = render_mode
+        self.width, self.height = int(width), int(height)
+
+        timestep = self.model.opt.timestep
+        n_sub = round(control_dt / timestep)
+        if n_sub < 1 or not math.isclose(n_sub * timestep, control_dt, rel_tol=1e-9):
+            raise ValueError(
+                f"control_dt={control_dt} must be an integer multiple of the model timestep "
+                f"{timestep}"
+            )
+        self.n_substeps = int(n_sub)
+        self.dt = self.n_substeps * timestep  # policy period [s]
+
+        self._lookup_ids()
+        self.goal_region = (TASK_WORKSPACE[0].copy(), TASK_WORKSPACE[1].copy())
+        if self.joint_space:
+            self.workspace = (self._jnt_range[0] + JOINT_MARGIN, self._jnt_range[1] - JOINT_MARGIN)
+        else:
+            self.workspace = (TASK_WORKSPACE[0].copy(), TASK_WORKSPACE[1].copy())
+
+        self._force_bound_arg = force_bound
+        self.servo: Servo
+        self.set_servo(servo, servo_params)
+
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        high = np.array([0.7, 0.7, 10, 10, *self.goal_region[1], 1, 1, 1, 1, 1, 1, 50, 50], float)
+        low = -high
+        low[4:6] = self.goal_region[0]
+        self.observation_space = spaces.Box(low, high, dtype=np.float64)
+
+        # Views into MjData's memory, fixed for the env's life: fetching them anew every tick
+        # would cost more than the servo law.
+        d = self.data
+        self._views = (d.site_xpos, d.xanchor, d.xaxis, d.qpos, d.qvel, d.ctrl)
+        self._warning_number = d.warning.number
+        self._jacp = np.zeros((2, len(JOINTS)))
+        self._obs = np.zeros(self.observation_space.shape)
+        self._p = np.zeros(2)
+        self._stats = np.zeros(kern.N_STATS)
+        n_rec = 4 + 3 * 2 + len(JOINTS)
+        self._rec = np.zeros((self.n_substeps, n_rec))
+        self._no_rec = np.zeros((1, n_rec))
+        self._goal = np.zeros(2)
+        self._action = np.zeros(2)
+        self._command = np.zeros(2)
+        self._renderer: mujoco.Renderer | None = None
+        self._viewer: Any = None
+        self._needs_reset = True
+
+    # ----------------------------------------------------------------------------- set-up
+    def _lookup_ids(self) -> None:
+        m = self.model
+        ids = []
+        for name in JOINTS:
+            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if jid < 0:
+                raise ValueError(f"model has no joint {name!r}")
+            if m.jnt_type[jid] != mujoco.mjtJoint.mjJNT_HINGE:
+                raise ValueError(f"joint {name!r} must be a hinge")
+            ids.append(jid)
+        act = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in JOINTS]
+        site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, SITE)
+        if min(act) < 0 or site < 0:
+            raise ValueError(f"model needs actuators {JOINTS} and site {SITE!r}")
+        self._site_id = site
+        self._dofs = np.array([m.jnt_dofadr[j] for j in ids])
+        self._qadr = np.array([m.jnt_qposadr[j] for j in ids])
+        self._jnt_range = (m.jnt_range[ids, 0].copy(), m.jnt_range[ids, 1].copy())
+        self._jnt_ids = np.array(ids)
+        # Every joint must move the end effector (a serial chain), for ee_jacobian().
+        for jid in ids:
+            body, ancestors = m.site_bodyid[site], set()
+            while body > 0:
+                ancestors.add(body)
+                body = m.body_parentid[body]
+            if m.jnt_bodyid[jid] not in ancestors:
+                raise ValueError(f"joint {mujoco.mj_id2name(m, 3, jid)!r} does not move {SITE!r}")
+        self._idx = np.array([site, *self._dofs, *self._qadr, *act, *ids], dtype=np.int64)
+        self._goal_mocap = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "goal")]
+        obstacle = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "obstacle")
+        self._obstacle_mocap = m.body_mocapid[obstacle]
+        self._obstacle_home = m.body_pos[obstacle].copy()
+        self._home_key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
+        # Longest lever arm of each joint about the end effector, for the joint-space defaults:
+        # shoulder-to-tip distance at the most stretched elbow angle, and the forearm length.
+        l1 = float(np.linalg.norm(m.body_pos[m.jnt_bodyid[ids[1]]]))
+        l2 = float(np.linalg.norm(m.site_pos[site]))
+        q2 = min(abs(m.jnt_range[ids[1], 0]), abs(m.jnt_range[ids[1], 1]))
+        self.lever_arms = (math.sqrt(l1 * l1 + l2 * l2 + 2 * l1 * l2 * math.cos(q2)), l2)
+
+    def default_servo_params(self, servo: str) -> dict[str, Any]:
+        """The env's default gains for a servo name in this env's space."""
+        cls = SERVOS[servo]
+        if self.joint_space:
+            r = self.lever_arms
+            full = {
+                "K": (PAPER_GAINS["K"],) * 2,
+                "B": (PAPER_GAINS["B"],) * 2,
+                "L": (PAPER_GAINS["L"],) * 2,
+                "T": self.model.opt.timestep,
+                "F": tuple(round(PAPER_GAINS["F"] * ri, 1) for ri in r),
+                "H": (PAPER_GAINS["H"],) * 2,
+                "V": (self.speed_limit / sum(r),) * 2,
+                "norm": "axis",
+            }
+        else:
+            full = {**PAPER_GAINS, "T": self.model.opt.timestep, "V": self.speed_limit}
+        return {k: v for k, v in full.items() if k in cls.Config.param_names()}
+
+    def set_servo(self, servo: str | Servo, servo_params: dict[str, Any] | None = None) -> None:
+        """Replace the servo, as if the env had been made with ``servo`` and ``servo_params``.
+
+        The new servo is reset at the current state (holding the current command), and is
+        reset again by :meth:`reset`.
+
+        Raises:
+            ValueError: For an unknown servo name or parameter key (listing the valid ones),
+                invalid gains, or ``T`` different from the model timestep.
+        """
+        params = dict(servo_params or {})
+        if isinstance(servo, str):
+            if servo not in SERVOS:
+                raise ValueError(f"unknown servo {servo!r}; valid: {list(SERVOS)}")
+            valid = SERVOS[servo].Config.param_names()
+            unknown = sorted(set(params) - set(valid))
+            if unknown:
+                raise ValueError(
+                    f"unknown servo_params {unknown} for servo {servo!r}; valid: {list(valid)}"
+                )
+            new = SERVOS[servo](**{**self.default_servo_params(servo), **params})
+        elif isinstance(servo, Servo):
+            new = servo.replace(**params)
+        else:
+            raise ValueError(
+                f"servo must be one of {list(SERVOS)} or a Servo instance, got {servo!r}"
+            )
+        timestep = self.model.opt.timestep
+        if not math.isclose(new.config.T, timestep, rel_tol=1e-12):
+            raise ValueError(f"servo T={new.config.T} must equal the model timestep {timestep}")
+        if new.config.n not in (None, 2):
+            raise ValueError(f"servo gains are for {new.config.n} coordinates; the arm has 2")
+        self.servo = new
+        self.servo.reset(np.zeros(2))  # allocate; the real reset happens below or in reset()
+        self.force_bound = self._resolve_force_bound()
+        fcfg = [self.speed_limit * (1.0 + self.speed_tolerance), 1.0]
+        fcfg += list(np.broadcast_to(self.force_bound, (2,)))
+        fcfg += list(self._jnt_range[0]) + list(self._jnt_range[1])
+        self._fcfg = np.array(fcfg, dtype=np.float64)
+        if not getattr(self, "_needs_reset", True):
+            self.servo.reset(self._measure(), self._command)
+
+    def _resolve_force_bound(self) -> np.ndarray:
+        if self._force_bound_arg is not None:
+            bound = np.broadcast_to(np.asarray(self._force_bound_arg, float), (2,)).copy()
+        else:
+            bound = self.servo.params[4].copy()  # the servo's F (inf for PID)
+            if not np.all(np.isfinite(bound)):
+                bound = np.asarray(self.default_servo_params("psmc")["F"], float)
+                bound = np.broadcast_to(bound, (2,)).copy()
+        if np.any(~(bound > 0)):
+            raise ValueError(f"force_bound must be positive, got {self._force_bound_arg!r}")
+        if self.servo.axis_norm is False and bound[0] != bound[1]:
+            raise ValueError("with norm='l2' the force bound must be a scalar")
+        return bound
+
+    # ---------------------------------------------------------------------------- helpers
+    def _measure(self) -> np.ndarray:
+        """``p`` in the servo's space at the current (forward-computed) state."""
+        if self.joint_space:
+            return self.data.qpos[self._qadr].copy()
+        return self.data.site_xpos[self._site_id, :2].copy()
+
+    def _to_command(self, action: np.ndarray) -> np.ndarray:
+        low, high = self.workspace
+        return low + (action + 1.0) * 0.5 * (high - low)
+
+    def _to_action(self, command: np.ndarray) -> np.ndarray:
+        low, high = self.workspace
+        return np.clip(2.0 * (command - low) / (high - low) - 1.0, -1.0, 1.0)
+
+    def _warning_count(self) -> int:
+        number = self._warning_number
+        return sum(int(number[w]) for w in _WARNINGS)
+
+    def _get_obs(self) -> np.ndarray:
+        xpos, xanchor, xaxis, qpos, qvel, _ = self._views
+        space = self.observation_space
+        kern.observe(
+            xpos,
+            xanchor,
+            xaxis,
+            qpos,
+            qvel,
+            self._idx,
+            self._goal,
+            self._action,
+            space.low,
+            space.high,
+            self._jacp,
+            self._obs,
+        )
+        return self._obs.copy()
+
+    def place_obstacle(self, pos: np.ndarray | None) -> None:
+        """Move the obstacle's centre to ``pos = (x, y)`` [m] in the arm's plane (None: park it)."""
+        if pos is None:
+            self.data.mocap_pos[self._obstacle_mocap] = self._obstacle_home
+        else:
+            pos = np.asarray(pos, dtype=np.float64)
+            if pos.shape != (2,) or not np.all(np.isfinite(pos)):
+                raise ValueError(f"obstacle position must be a finite (x, y), got {pos!r}")
+            z = self.data.site_xpos[self._site_id, 2]  # the arm's plane
+            self.data.mocap_pos[self._obstacle_mocap] = (pos[0], pos[1], z)
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def goal(self) -> np.ndarray:
+        """Current goal position [m]."""
+        return self._goal.copy()
+
+    @property
+    def command(self) -> np.ndarray:
+        """Current held command in the servo's space (m or rad)."""
+        return self._command.copy()
+
+    # ------------------------------------------------------------------------------- API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode: arm near ``home`` at rest, servo holding still, new goal."""
+        super().reset(seed=seed)
+        options = options or {}
+        m, d = self.model, self.data
+        mujoco.mj_resetDataKeyframe(m, d, self._home_key)
+        if "qpos" in options:
+            q = np.asarray(options["qpos"], dtype=np.float64)
+            if q.shape != (2,) or not np.all(np.isfinite(q)):
+                raise ValueError(f"options['qpos'] must be two finite angles, got {q!r}")
+        else:
+            noise = self.np_random.uniform(-self.reset_noise_scale, self.reset_noise_scale, 2)
+            q = d.qpos[self._qadr] + noise
+        d.qpos[self._qadr] = np.clip(q, *self._jnt_range)
+        d.qvel[:] = 0.0
+        if "goal" in options:
+            goal = np.asarray(options["goal"], dtype=np.float64)
+            if goal.shape != (2,) or not np.all(np.isfinite(goal)):
+                raise ValueError(f"options['goal'] must be a finite (x, y), got {goal!r}")
+        else:
+            goal = self.np_random.uniform(*self.goal_region)
+        self._goal = goal
+        d.mocap_pos[self._goal_mocap, :2] = goal
+        mujoco.mj_forward(m, d)
+        p0 = self._measure()
+        self._command = p0.copy()
+        self._action = self._to_action(p0)
+        self.servo.reset(p0)
+        self._warnings0 = self._warning_count()
+        self._needs_reset = False
+        if self.render_mode == "human":
+            self.render()
+        return self._get_obs(), self._info_reset()
+
+    def _info_reset(self) -> dict[str, Any]:
+        return {
+            "ee_pos": self.data.site_xpos[self._site_id, :2].copy(),
+            "goal": self._goal.copy(),
+            "command": self._command.copy(),
+            "distance": float(np.linalg.norm(self.data.site_xpos[self._site_id, :2] - self._goal)),
+        }
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Hold the command given by ``action`` for ``n_substeps`` servo ticks."""
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (2,):
+            raise ValueError(f"action must have shape (2,), got {action.shape}")
+        # Scalar arithmetic: on two numbers it is several times cheaper than numpy calls.
+        a0, a1 = float(action[0]), float(action[1])
+        prev0, prev1 = float(self._action[0]), float(self._action[1])
+        invalid = not (math.isfinite(a0) and math.isfinite(a1))
+        if not invalid:  # else hold the last valid command
+            a0, a1 = min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)
+            self._action = np.array((a0, a1))
+            self._command = self._to_command(self._action)
+        else:
+            a0, a1 = prev0, prev1
+
+        m, d, servo = self.model, self.data, self.servo
+        stats, rec = self._stats, self._rec
+        stats[:] = 0.0
+        n_contact = 0
+        t0 = d.time
+        law, axis, joint = servo.law, servo.axis_norm, self.joint_space
+        prm, st, out = servo.params, servo.state[0], servo.out[0]
+        cmd, p, idx, fcfg, jacp = self._command, self._p, self._idx, self._fcfg, self._jacp
+        xpos, xanchor, xaxis, qpos, qvel, ctrl = self._views
+        record = self.record_substeps
+        rec_buf = rec if record else self._no_rec
+        substep, step1, step2 = kern.substep, mujoco.mj_step1, mujoco.mj_step2
+        # The substep loop: the servo runs at every physics tick on the state that mj_step1
+        # has just computed (positions, velocities, contacts at time k), then mj_step2 applies
+        # its torques and integrates to k + 1.
+        for i in range(self.n_substeps):
+            substep(
+                law,
+                axis,
+                joint,
+                prm,
+                st,
+                out,
+                cmd,
+                p,
+                xpos,
+                xanchor,
+                xaxis,
+                qpos,
+                qvel,
+                ctrl,
+                idx,
+                fcfg,
+                stats,
+                jacp,
+                rec_buf,
+                i if record else -1,
+            )
+            if d.ncon:
+                n_contact += 1
+            step2(m, d)
+            step1(m, d)
+
+        unstable = self._warning_count() > self._warnings0
+        ee = xpos[self._site_id, :2].copy()
+        dist = math.hypot(ee[0] - self._goal[0], ee[1] - self._goal[1])
+        reward_dist = -self.dist_weight * dist
+        reward_rate = -self.action_rate_weight * ((a0 - prev0) ** 2 + (a1 - prev1) ** 2)
+        reward = reward_dist + reward_rate
+        violations = {
+            "speed": int(stats[kern.N_SPEED]),
+            "force": int(stats[kern.N_FORCE]),
+            "joint_limit": int(stats[kern.N_LIMIT]),
+            "contact": n_contact,
+            "invalid_action": int(invalid),
+        }
+        info: dict[str, Any] = {
+            "ee_pos": ee,
+            "ee_speed_max": float(stats[kern.SPEED_MAX]),
+            "force_max": float(stats[kern.FORCE_MAX]),
+            "force_ratio_max": float(stats[kern.FORCE_RATIO_MAX]),
+            "command": self._command.copy(),
+            "proxy": st[2] + st[1] / prm[3],  # p(k) + ∇a(k)/T, eq. (14e)
+            "goal": self._goal.copy(),
+            "distance": dist,
+            "reward_dist": reward_dist,
+            "reward_action_rate": reward_rate,
+            "cost": 1.0
+            if (
+                stats[kern.N_SPEED]
+                or stats[kern.N_FORCE]
+                or stats[kern.N_LIMIT]
+                or n_contact
+                or invalid
+            )
+            else 0.0,
+            "violations": violations,
+            "invalid_action": invalid,
+            "sim_unstable": unstable,
+            "is_success": dist < self.goal_tolerance,
+        }
+        if record:
+            n = 2
+            info["substeps"] = {
+                "time": t0 + m.opt.timestep * np.arange(self.n_substeps),
+                "ee_pos": rec[:, 0:2].copy(),
+                "ee_vel": rec[:, 2:4].copy(),
+                "command": rec[:, 4 : 4 + n].copy(),
+                "proxy": rec[:, 4 + n : 4 + 2 * n].copy(),
+                "force": rec[:, 4 + 2 * n : 4 + 3 * n].copy(),
+                "torque": rec[:, 4 + 3 * n :].copy(),
+            }
+        if unstable:
+            self._needs_reset = True
+        if self.render_mode == "human":
+            self.render()
+        return self._get_obs(), reward, unstable, False, info
+
+    # ---------------------------------------------------------------------------- render
+    def render(self) -> np.ndarray | None:
+        """An RGB frame from the ``top`` camera (``rgb_array``) or a viewer update (``human``)."""
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() called without a render_mode; make the env with "
+                'render_mode="rgb_array" or "human"'
+            )
+            return None
+        if self.render_mode == "rgb_array":
+            if self._renderer is None:
+                self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+            self._renderer.update_scene(self.data, camera="top")
+            return self._renderer.render()
+        if self._viewer is None:  # pragma: no cover - needs a display
+            from mujoco import viewer
+
+            self._viewer = viewer.launch_passive(self.model, self.data)
+        self._viewer.sync()  # pragma: no cover
+        return None
+
+    def close(self) -> None:
+        """Release the renderer and viewer."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:  # pragma: no cover
+            self._viewer.close()
+            self._viewer = None

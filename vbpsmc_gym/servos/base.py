@@ -1,0 +1,298 @@
+"""Shared machinery of the three servo laws: validated configuration and batched state.
+
+Every servo keeps its state in three small arrays so that the same compiled kernels serve one
+environment (``batch_shape == ()``) and a batch of them (``batch_shape == (N,)``):
+
+* ``params`` ``(7, n)``: ``K, B, L, T, F, H, V`` per coordinate (``inf`` where a law has no such
+  bound);
+* ``state`` ``(m, 4, n)``: ``a(k-1)``, ``∇a(k-1)``, ``p(k-1)``, ``p_d(k-1)``;
+* ``out`` ``(m, 4, n)``: the last tick's ``f(k)``, ``u*(k)``, ``f*(k)``, ``u(k)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from vbpsmc_gym.servos.sat import NORMS
+
+Gain = float | tuple[float, ...]
+
+# Rows of the parameter matrix, shared with the compiled kernels.
+K_, B_, L_, T_, F_, H_, V_ = range(7)
+# Rows of the state and output arrays.
+A_, DA_, P_PREV, PD_PREV = range(4)
+F_OUT, USTAR_OUT, FSTAR_OUT, U_OUT = range(4)
+
+# Paper, Section III: K = 80000 N/m, B = 600 N s/m, L = 100000 N/(m s), F = 80 N, H = 0.2 s,
+# T = 1 ms, and V = 0.4 m/s for the first point-to-point trial.
+PAPER_GAINS: dict[str, float] = {
+    "K": 80000.0,
+    "B": 600.0,
+    "L": 100000.0,
+    "T": 0.001,
+    "F": 80.0,
+    "H": 0.2,
+    "V": 0.4,
+}
+
+
+def _as_gain(name: str, value: Any, allow_inf: bool) -> Gain:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim > 1 or (arr.ndim == 1 and arr.size == 0):
+        raise ValueError(f"{name} must be a scalar or a 1-D sequence, got shape {arr.shape}")
+    bad = np.isnan(arr) | (arr <= 0) | (np.isinf(arr) & (not allow_inf))
+    if np.any(bad):
+        kind = "positive (inf allowed: no bound)" if allow_inf else "positive and finite"
+        raise ValueError(f"{name} must be {kind}, got {value!r}")
+    return float(arr) if arr.ndim == 0 else tuple(float(v) for v in arr)
+
+
+@dataclass(frozen=True)
+class PIDConfig:
+    """Gains of the PID law (34), in the paper's symbols and units (task space shown).
+
+    Attributes:
+        K: Proportional gain [N/m] (joint space: N m/rad).
+        B: Derivative gain [N s/m] (N m s/rad).
+        L: Integral gain [N/(m s)] (N m/(rad s)).
+        T: Sampling interval [s]; must equal the simulation timestep in an environment.
+        norm: ``"l2"`` (the paper: bounds on Euclidean norms, gains must be scalars) or
+            ``"axis"`` (n independent one-dimensional laws; gains may be per-coordinate).
+    """
+
+    K: Gain = PAPER_GAINS["K"]
+    B: Gain = PAPER_GAINS["B"]
+    L: Gain = PAPER_GAINS["L"]
+    T: float = PAPER_GAINS["T"]
+    norm: str = "l2"
+
+    _bounds: ClassVar[tuple[str, ...]] = ()  # fields where inf means "no bound"
+
+    def __post_init__(self) -> None:
+        if self.norm not in NORMS:
+            raise ValueError(f"norm must be one of {NORMS}, got {self.norm!r}")
+        sizes = set()
+        for f in dataclasses.fields(self):
+            if f.name == "norm":
+                continue
+            value = _as_gain(f.name, getattr(self, f.name), allow_inf=f.name in self._bounds)
+            if f.name == "T" and not isinstance(value, float):
+                raise ValueError(f"T must be a scalar, got {getattr(self, f.name)!r}")
+            if isinstance(value, tuple):
+                if self.norm == "l2" and len(set(value)) > 1:
+                    raise ValueError(
+                        f"{f.name}: with norm='l2' the gains must be scalars (the law's "
+                        "derivation, eqs. (26)-(27), needs one scalar per gain); use "
+                        "norm='axis' for per-coordinate gains"
+                    )
+                sizes.add(len(value))
+            object.__setattr__(self, f.name, value)
+        if len(sizes) > 1:
+            raise ValueError(f"per-coordinate gains have different lengths {sorted(sizes)}")
+
+    @property
+    def n(self) -> int | None:
+        """Number of coordinates fixed by per-coordinate gains, or ``None`` if all are scalars."""
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, tuple):
+                return len(value)
+        return None
+
+    @classmethod
+    def param_names(cls) -> tuple[str, ...]:
+        """Names accepted as keywords (and as ``servo_params`` keys in the environment)."""
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    def matrix(self, n: int) -> np.ndarray:
+        """The ``(7, n)`` parameter matrix used by the kernels."""
+        if self.n is not None and self.n != n:
+            raise ValueError(f"the gains are given for {self.n} coordinates, positions have {n}")
+        prm = np.full((7, n), np.inf)
+        for row, name in enumerate("KBLTFHV"):
+            if hasattr(self, name):
+                prm[row] = getattr(self, name)
+        return prm
+
+
+@dataclass(frozen=True)
+class PSMCConfig(PIDConfig):
+    """Gains of PSMC (29): PID gains plus the force bound and the recovery time constant.
+
+    Attributes:
+        F: Magnitude limit on the force [N] (joint space: N m); ``inf`` = no bound.
+        H: Time constant of the overdamped recovery from large errors [s].
+    """
+
+    F: Gain = PAPER_GAINS["F"]
+    H: Gain = PAPER_GAINS["H"]
+
+    _bounds: ClassVar[tuple[str, ...]] = ("F",)
+
+
+@dataclass(frozen=True)
+class VBPSMCConfig(PSMCConfig):
+    """Gains of VB-PSMC (28): PSMC gains plus the velocity bound.
+
+    Attributes:
+        V: Magnitude limit on the velocity [m/s] (joint space: rad/s); ``inf`` = no bound
+            (the law is then PSMC).
+    """
+
+    V: Gain = PAPER_GAINS["V"]
+
+    _bounds: ClassVar[tuple[str, ...]] = ("F", "V")
+
+
+class Servo:
+    """Base class of the servo laws: a small stateful object like simple-pid's ``PID``.
+
+    Subclasses set ``Config`` (a frozen dataclass validating the gains) and ``law`` (the
+    kernel's law id). Positions are arrays of shape ``(..., n)``; norms are taken over the
+    last axis and every leading index is an independent servo.
+
+    Args:
+        config: A config instance; keywords override its fields.
+        **params: Gains by the paper's symbols (``K``, ``B``, ``L``, ``T``, ...) and ``norm``.
+
+    Raises:
+        ValueError: Naming the parameter, for a non-positive, NaN or malformed gain.
+    """
+
+    Config: ClassVar[type[PIDConfig]] = PIDConfig
+    law: ClassVar[int] = -1
+    name: ClassVar[str] = ""
+
+    def __init__(self, config: PIDConfig | None = None, /, **params: Any) -> None:
+        if config is None:
+            unknown = set(params) - set(self.Config.param_names())
+            if unknown:
+                raise ValueError(
+                    f"unknown parameter(s) {sorted(unknown)} for {type(self).__name__}; "
+                    f"valid: {list(self.Config.param_names())}"
+                )
+            config = self.Config(**params)
+        elif params:
+            config = dataclasses.replace(config, **params)
+        if not isinstance(config, self.Config):
+            raise TypeError(f"{type(self).__name__} needs a {self.Config.__name__}")
+        self.config = config
+        self.params: np.ndarray | None = None
+        self.state: np.ndarray | None = None
+        self.out: np.ndarray | None = None
+        self.batch_shape: tuple[int, ...] | None = None
+
+    def __repr__(self) -> str:
+        fields = ", ".join(f"{k}={v!r}" for k, v in dataclasses.asdict(self.config).items())
+        return f"{type(self).__name__}({fields})"
+
+    def replace(self, **changes: Any) -> Servo:
+        """A new, un-reset servo of the same law with some parameters changed."""
+        return type(self)(dataclasses.replace(self.config, **changes))
+
+    @property
+    def axis_norm(self) -> bool:
+        """Whether bounds act per coordinate (``norm="axis"``)."""
+        return self.config.norm == "axis"
+
+    def reset(self, p: np.ndarray, p_d: np.ndarray | None = None) -> None:
+        """Start holding still at ``p``.
+
+        The proxy starts at ``p``, ``a = ∇a = 0``, the previous measured position is ``p`` and
+        the previous command is ``p_d`` if given, else ``p``.
+
+        Args:
+            p: Measured position, shape ``(..., n)``.
+            p_d: Previous command, same shape (default ``p``).
+        """
+        p = np.array(p, dtype=np.float64)
+        if p.ndim == 0:
+            raise ValueError("p must have shape (..., n)")
+        if not np.all(np.isfinite(p)):
+            raise ValueError("p must be finite")
+        n = p.shape[-1]
+        self.params = self.config.matrix(n)
+        self.batch_shape = p.shape[:-1]
+        m = int(np.prod(self.batch_shape, dtype=np.int64))
+        self.state = np.zeros((m, 4, n))
+        self.out = np.zeros((m, 4, n))
+        self.state[:, P_PREV] = p.reshape(m, n)
+        if p_d is None:
+            self.state[:, PD_PREV] = self.state[:, P_PREV]
+        else:
+            self.state[:, PD_PREV] = self._check(p_d, "p_d")
+        self.out[:, USTAR_OUT] = self.out[:, U_OUT] = np.nan if self.law == 0 else 0.0
+
+    def _check(self, x: np.ndarray, name: str) -> np.ndarray:
+        assert self.state is not None and self.batch_shape is not None
+        x = np.asarray(x, dtype=np.float64)
+        expected = (*self.batch_shape, self.state.shape[2])
+        if x.shape != expected:
+            raise ValueError(f"{name} must have shape {expected}, got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"{name} must be finite, got {x!r}")
+        return np.ascontiguousarray(x.reshape(self.state.shape[0], self.state.shape[2]))
+
+    def step(self, p_d: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """One tick of the law: the force for command ``p_d`` at measured position ``p``.
+
+        ``v(k)`` and ``v_d(k)`` are the backward differences of ``p`` and ``p_d`` over ``T``.
+        A servo that was never reset is reset at ``p`` first (holding still there).
+
+        Args:
+            p_d: Desired position ``p_d(k)``, shape ``(..., n)``.
+            p: Measured position ``p(k)``, same shape.
+
+        Returns:
+            The force ``f(k)``, same shape. The state advances to ``k``.
+
+        Raises:
+            ValueError: For a shape mismatch or non-finite input.
+        """
+        if self.state is None:
+            self.reset(p)
+        from vbpsmc_gym.servos.kernels import step_rows
+
+        pd2, p2 = self._check(p_d, "p_d"), self._check(p, "p")
+        step_rows(self.law, self.axis_norm, self.params, self.state, pd2, p2, self.out)
+        return self._view(self.out[:, F_OUT])
+
+    def _view(self, rows: np.ndarray) -> np.ndarray:
+        if self.state is None:
+            raise RuntimeError("call reset(p) or step(p_d, p) first")
+        return rows.reshape((*self.batch_shape, rows.shape[-1])).copy()
+
+    @property
+    def proxy(self) -> np.ndarray:
+        """Proxy position ``p_s(k) = p(k) + ∇a(k)/T`` (eq. 14e)."""
+        assert self.params is not None and self.state is not None
+        return self._view(self.state[:, P_PREV] + self.state[:, DA_] / self.params[T_])
+
+    @property
+    def force(self) -> np.ndarray:
+        """The last tick's force ``f(k)``."""
+        return self._view(self.out[:, F_OUT]) if self.out is not None else self._view(None)
+
+    @property
+    def u_star(self) -> np.ndarray:
+        """The last tick's unbounded proxy velocity ``u*(k)`` (eq. 28a); NaN for PID."""
+        return self._view(self.out[:, USTAR_OUT]) if self.out is not None else self._view(None)
+
+    @property
+    def u(self) -> np.ndarray:
+        """The last tick's bounded proxy velocity ``u(k) = V sat(u*/V)`` (eq. 28b); NaN for PID."""
+        return self._view(self.out[:, U_OUT]) if self.out is not None else self._view(None)
+
+    @property
+    def f_star(self) -> np.ndarray:
+        """The last tick's unbounded force ``f*(k)`` (eqs. 28c, 29a); equal to ``f`` for PID."""
+        return self._view(self.out[:, FSTAR_OUT]) if self.out is not None else self._view(None)
+
+    @property
+    def integral(self) -> np.ndarray:
+        """The integral state ``a(k)`` (eq. 14a)."""
+        return self._view(self.state[:, A_]) if self.state is not None else self._view(None)

@@ -1,0 +1,27 @@
+"""Compiled dispatch over the three laws, shared by ``Servo.step`` and the environments."""
+
+from __future__ import annotations
+
+from numba import njit
+
+from vbpsmc_gym.servos.pid import pid_tick
+from vbpsmc_gym.servos.psmc import psmc_tick
+from vbpsmc_gym.servos.vbpsmc import vbpsmc_tick
+
+
+@njit(cache=True)
+def tick(law, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
+    """One tick of law ``law`` (0 PID, 1 PSMC, 2 VB-PSMC) for one vector."""
+    if law == 0:
+        pid_tick(axis, prm, st, pd, p, out)
+    elif law == 1:
+        psmc_tick(axis, prm, st, pd, p, out)
+    else:
+        vbpsmc_tick(axis, prm, st, pd, p, out)
+
+
+@njit(cache=True)
+def step_rows(law, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
+    """One tick for every row of ``(m, n)`` inputs with ``(m, 4, n)`` state and outputs."""
+    for i in range(p.shape[0]):
+        tick(law, axis, prm, st[i], pd[i], p[i], out[i])

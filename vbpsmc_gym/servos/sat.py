@@ -1,0 +1,87 @@
+"""The saturation function of the paper, eq. (3), in the one place every law uses it.
+
+``sat(x) = x / ||x||`` if ``||x|| > 1`` else ``x`` (eq. 3). The servo laws need it scaled,
+``X sat(x / X)`` (eqs. 20, 28b, 28d, 29b), which :func:`scaled_sat` computes without dividing by
+``X`` so that ``X = inf`` ("no bound") returns ``x`` exactly instead of ``inf * 0 = nan``.
+
+Two norms are supported:
+
+* ``"l2"``: the paper's multidimensional saturation on the Euclidean norm of the vector;
+* ``"axis"``: each coordinate saturated on its own (``clip(x, -X, X)``), i.e. ``n`` independent
+  one-dimensional laws, the per-joint bounds named as future work in the paper's conclusion.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+NORMS = ("l2", "axis")
+
+
+@njit(cache=True)
+def scaled_sat(x, bound, axis, out):  # pragma: no cover - compiled
+    """Write ``X sat(x / X)`` for one vector ``x`` into ``out``.
+
+    Args:
+        x: Vector of shape ``(n,)``.
+        bound: Bounds ``X`` of shape ``(n,)``; with ``axis=False`` only ``bound[0]`` is used.
+            ``inf`` means no bound.
+        axis: ``False`` for the Euclidean norm (eq. 3), ``True`` for per-coordinate bounds.
+        out: Output of shape ``(n,)``; may not alias ``x``.
+    """
+    n = x.shape[0]
+    if axis:
+        for j in range(n):
+            out[j] = min(max(x[j], -bound[j]), bound[j])
+        return
+    sq = 0.0
+    for j in range(n):
+        sq += x[j] * x[j]
+    norm = np.sqrt(sq)
+    X = bound[0]
+    if norm > X:
+        scale = X / norm
+        for j in range(n):
+            out[j] = x[j] * scale
+    else:
+        for j in range(n):
+            out[j] = x[j]
+
+
+@njit(cache=True)
+def _sat_rows(x, bound, axis, out):  # pragma: no cover - compiled
+    for i in range(x.shape[0]):
+        scaled_sat(x[i], bound, axis, out[i])
+
+
+def sat(x: np.ndarray, bound: float | np.ndarray = 1.0, norm: str = "l2") -> np.ndarray:
+    """Saturate every vector of ``x`` (last axis) to the bound ``X``: ``X sat(x / X)``, eq. (3).
+
+    Args:
+        x: Array of shape ``(..., n)``; every leading index is an independent vector.
+        bound: ``X > 0`` (``inf`` allowed): a scalar, or shape ``(n,)`` with ``norm="axis"``.
+            The default 1 is the paper's unit saturation ``sat(x)``.
+        norm: ``"l2"`` (eq. 3) or ``"axis"`` (per coordinate).
+
+    Returns:
+        Array of the shape of ``x``.
+
+    Raises:
+        ValueError: For an unknown norm or a non-positive/NaN bound.
+    """
+    if norm not in NORMS:
+        raise ValueError(f"norm must be one of {NORMS}, got {norm!r}")
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 0:
+        raise ValueError("x must have at least one dimension (..., n)")
+    n = x.shape[-1]
+    b = np.broadcast_to(np.asarray(bound, dtype=np.float64), (n,)).copy()
+    if np.any(np.isnan(b)) or np.any(b <= 0):
+        raise ValueError(f"bound must be positive (inf allowed), got {bound!r}")
+    if norm == "l2" and np.any(b != b[0]):
+        raise ValueError("with norm='l2' the bound must be a scalar")
+    x2 = np.ascontiguousarray(x.reshape(-1, n))
+    out = np.empty_like(x2)
+    _sat_rows(x2, b, norm == "axis", out)
+    return out.reshape(x.shape)
