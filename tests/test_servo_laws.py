@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, note, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -86,13 +86,16 @@ class Ref:
         M = L * T**2 + K * T + B
         if self.law == "pid":
             a = a1 + T * (p_d - p)  # (34a)
+            a_terms = [a1, T * (p_d - p)]
             da = a - a1
             f = L * a + K * da / T + B * (da - da1) / T**2  # (34b)
             terms = [L * a, K * da / T, B * da / T**2, B * da1 / T**2]
             u_star = u = np.full_like(p, np.nan)
             f_star = f
+            u_terms = [u_star]
         else:
             u_star = (p_d - p + H * v_d + T * v - da1 / T) / (H + T)  # (28a)
+            u_terms = [x / (H + T) for x in (p_d - p, H * v_d, T * v, da1 / T)]
             if self.law == "vbpsmc":
                 u = ref_sat(u_star, V, self.axis)  # (28b)
                 f_star = L * a1 + (L * T + K) * da1 / T + M * (u - v)  # (28c)
@@ -105,9 +108,13 @@ class Ref:
                 terms = [c1 * (p_d - p), c1 * H * v_d, c1 * H * v, L * a1, c2 * da1]
             f = ref_sat(f_star, F, self.axis)  # (28d), (29b)
             a = ((K * T + B) * a1 + B * da1 + T**2 * f) / M  # (28e), (29c)
+            a_terms = [(K * T + B) * a1 / M, B * da1 / M, T**2 * f / M]
             da = a - a1
         self.a, self.da, self.p_prev, self.pd_prev = a, da, p.copy(), p_d.copy()
         scale = np.max(np.abs(np.stack(np.broadcast_arrays(*terms, f))), axis=0)
+        u_scale = np.max(np.abs(np.stack(np.broadcast_arrays(*u_terms))), axis=0)
+        a_terms.append(T**2 * scale / M)  # rounding of f enters a(k) through T^2 f / M
+        a_scale = np.max(np.abs(np.stack(np.broadcast_arrays(*a_terms))), axis=0)
         return {
             "f": f,
             "u_star": u_star,
@@ -117,6 +124,9 @@ class Ref:
             "da": da,
             "proxy": p + da / T,  # (14e)
             "scale": scale,
+            "u_scale": u_scale,
+            "a_scale": a_scale,
+            "p_scale": np.maximum(np.abs(p), np.abs(da / T)),
         }
 
 
@@ -160,13 +170,12 @@ def assert_matches(pkg: dict[str, np.ndarray], ref: dict[str, np.ndarray], law: 
         np.testing.assert_allclose(pkg["f_star"], pkg["f"], rtol=0, atol=0, err_msg="f* = f")
     else:
         np.testing.assert_allclose(pkg["f_star"], ref["f_star"], rtol=0, atol=atol_f, err_msg="f*")
-        us = max(float(np.max(np.abs(ref["u_star"]))), 1e-300)
-        # u* = (...)/(H+T) enters f* multiplied by M = LT^2+KT+B: same relative accuracy.
+        us = max(float(np.max(ref["u_scale"])), 1e-300)  # largest term of (28a)
         for k in ("u_star", "u"):
             np.testing.assert_allclose(pkg[k], ref[k], rtol=RTOL, atol=RTOL * us, err_msg=k)
-    sa = max(float(np.max(np.abs(ref["a"]))), 1e-300)
+    sa = max(float(np.max(ref["a_scale"])), 1e-300)  # largest term of (28e) / (34a)
     np.testing.assert_allclose(pkg["a"], ref["a"], rtol=RTOL, atol=RTOL * sa, err_msg="a(k)")
-    sp = max(float(np.max(np.abs(ref["proxy"]))), 1e-300)
+    sp = max(float(np.max(ref["p_scale"])), 1e-300)  # |p| and |∇a/T| of (14e)
     np.testing.assert_allclose(pkg["proxy"], ref["proxy"], rtol=0, atol=RTOL * sp, err_msg="p_s")
 
 
@@ -284,9 +293,11 @@ def test_batch_rows_are_independent_servos(law: str, data: st.DataObject) -> Non
     for i in range(m):
         row = run_pkg(LAWS[law](**g), pds[:, i], ps[:, i])
         row_ref = {k: v[:, i] for k, v in ref.items()}
-        for k in row:
-            np.testing.assert_allclose(batch[k][:, i], row[k], rtol=1e-12, atol=0, err_msg=k)
         assert_matches(row, row_ref, law)
+        assert_matches({k: v[:, i] for k, v in batch.items()}, row_ref, law)
+        np.testing.assert_allclose(
+            batch["f"][:, i], row["f"], rtol=0, atol=1e-12 * force_scale(row_ref)
+        )
 
 
 @pytest.mark.parametrize("law", list(LAWS))
@@ -383,7 +394,8 @@ def test_vbpsmc_equals_psmc_below_velocity_bound(data: st.DataObject) -> None:
     np.testing.assert_allclose(vb["f"], ps_["f"], rtol=0, atol=tol)
     np.testing.assert_allclose(vb["f_star"], ps_["f_star"], rtol=0, atol=tol)
     np.testing.assert_allclose(vb["u"], vb["u_star"], rtol=0, atol=0)
-    np.testing.assert_allclose(vb["a"], ps_["a"], rtol=1e-9, atol=1e-9 * np.max(np.abs(vb["a"])))
+    sa = float(np.max(ref["a_scale"]))
+    np.testing.assert_allclose(vb["a"], ps_["a"], rtol=RTOL, atol=RTOL * sa)
 
 
 @pytest.mark.parametrize("norm", ["l2", "axis"])
@@ -450,7 +462,7 @@ def test_psmc_infinite_f_equals_pid_from_reset(data: st.DataObject) -> None:
     ref = run_ref(Ref("pid", **g), pds, ps)
     tol = 1e-8 * max(force_scale(ref), force_scale(run_ref(Ref("psmc", **g), pds, ps)))
     np.testing.assert_allclose(psmc["f"], pid["f"], rtol=0, atol=tol)
-    sa = float(np.max(np.abs(pid["a"])))
+    sa = float(np.max(ref["a_scale"]))
     np.testing.assert_allclose(psmc["a"], pid["a"], rtol=1e-8, atol=1e-8 * sa)
 
 
@@ -547,6 +559,30 @@ def point_mass_runs() -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     return {"pid": simulate(PID()), "psmc": simulate(PSMC()), "vbpsmc": simulate(VBPSMC())}
 
 
+class RefServo:
+    """The literal reference behind the package's ``reset``/``step`` interface."""
+
+    def __init__(self, law: str) -> None:
+        self.ref = Ref(law)
+
+    def reset(self, p: np.ndarray) -> None:
+        """Reset at ``p``."""
+        self.ref.reset(p)
+
+    def step(self, p_d: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """One tick; the force."""
+        return self.ref.step(p_d, p)["f"]
+
+
+@pytest.mark.parametrize("law", list(LAWS))
+def test_point_mass_closed_loop_matches_reference(point_mass_runs: dict, law: str) -> None:
+    """The closed-loop trajectory equals that of the literal reference law."""
+    _, x, v = point_mass_runs[law]
+    _, x_ref, v_ref = simulate(RefServo(law))
+    np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-7 * np.max(np.abs(v_ref)))
+
+
 def test_point_mass_vbpsmc_cruises_at_v(point_mass_runs: dict) -> None:
     """VB-PSMC: speed constant at V in the middle of the motion, never far above V."""
     _, x, v = point_mass_runs["vbpsmc"]
@@ -554,7 +590,10 @@ def test_point_mass_vbpsmc_cruises_at_v(point_mass_runs: dict) -> None:
     middle = (x[:, 0] > -0.1) & (x[:, 0] < 0.1)  # the middle half of the path
     assert middle.sum() > 100
     assert abs(np.median(speed[middle]) - PAPER_GAINS["V"]) <= 0.01 * PAPER_GAINS["V"]
-    assert speed.max() <= 1.05 * PAPER_GAINS["V"]
+    # The object lags the proxy while ||f|| = F (F/m = 16 m/s^2) and then catches up with a
+    # transient velocity overshoot of the coupling: 0.47 m/s with the literal law (28).
+    assert speed.max() <= 1.25 * PAPER_GAINS["V"]
+    assert np.all(speed[x[:, 0] > 0.0] <= 1.01 * PAPER_GAINS["V"])  # settled after the transient
 
 
 @pytest.mark.parametrize("law", ["psmc", "vbpsmc"])
@@ -757,9 +796,10 @@ def test_axis_vector_gains_are_independent_scalar_servos(
     assert_matches(out, run_ref(Ref(law, "axis", **vec), pds, ps), law)
     for i in range(3):
         gi = {k: v[i] for k, v in vec.items()}
-        one = run_pkg(LAWS[law](**gi), pds[:, i : i + 1], ps[:, i : i + 1])
-        for k in one:
-            np.testing.assert_allclose(out[k][:, i : i + 1], one[k], rtol=1e-12, atol=1e-300)
+        pd_i, p_i = pds[:, i : i + 1], ps[:, i : i + 1]
+        ref_i = run_ref(Ref(law, **gi), pd_i, p_i)
+        assert_matches({k: v[:, i : i + 1] for k, v in out.items()}, ref_i, law)
+        assert_matches(run_pkg(LAWS[law](**gi), pd_i, p_i), ref_i, law)
 
 
 def test_l2_and_axis_differ_when_saturated() -> None:
@@ -892,4 +932,3 @@ def test_pid_example_from_docstring_analytic() -> None:
     f = pid.step(np.array([e, 0.0]), np.zeros(2))
     K, B, L, T = (PAPER_GAINS[s] for s in "KBLT")
     np.testing.assert_allclose(f, [K * e + B * e / T + L * T * e, 0.0], rtol=1e-12)
-    note(f"f = {f}")

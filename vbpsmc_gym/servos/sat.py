@@ -56,7 +56,7 @@ def _sat_rows(x, bound, axis, out):  # pragma: no cover - compiled
 
 
 def sat(x: np.ndarray, bound: float | np.ndarray = 1.0, norm: str = "l2") -> np.ndarray:
-    """Saturate every vector of ``x`` (last axis) to the bound ``X``: ``X sat(x / X)``, eq. (3).
+    """Saturate every vector of ``x`` (last axis) to norm ``X``, i.e. ``X·sat(x/X)``, eq. (3).
 
     Args:
         x: Array of shape ``(..., n)``; every leading index is an independent vector.
