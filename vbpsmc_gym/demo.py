@@ -17,21 +17,14 @@ import numpy as np
 from vbpsmc_gym.envs import VBPSMCArmEnv
 
 
-def arm_ik(xy: np.ndarray, l1: float = 0.3, l2: float = 0.3) -> np.ndarray:
-    """Joint angles (elbow bent counter-clockwise) that put the end effector at ``xy`` [m]."""
-    r2 = float(xy[0] ** 2 + xy[1] ** 2)
-    q2 = float(np.arccos(np.clip((r2 - l1 * l1 - l2 * l2) / (2 * l1 * l2), -1.0, 1.0)))
-    q1 = float(np.arctan2(xy[1], xy[0]) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2)))
-    return np.array([q1, q2])
-
-
 def step_rollout(servo: str, seconds: float = 3.0, speed_limit: float = 0.25) -> dict[str, float]:
     """Run the paper's step command with one servo; returns the measured safety figures."""
     env = VBPSMCArmEnv(servo=servo, speed_limit=speed_limit)
     low, high = env.workspace
     c = (low + high) / 2
-    start, goal = c - (0.2, 0.0), c + (0.2, 0.0)
-    env.reset(seed=0, options={"qpos": arm_ik(start), "goal": goal})
+    half_step = np.array([0.2, 0.0])
+    start, goal = c - half_step, c + half_step
+    env.reset(seed=0, options={"ee_pos": start, "goal": goal})
     action = 2 * (goal - low) / (high - low) - 1
     peak_speed = peak_force = overshoot = cost = 0.0
     over = 0

@@ -85,8 +85,9 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Starting State
     The arm starts at the ``home`` keyframe (end effector at the workspace centre) plus uniform
     joint noise of ±``reset_noise_scale`` rad, at rest, holding still where it is; the goal is
-    drawn uniformly in the workspace rectangle. ``reset(options={"goal": xy, "qpos": q})`` fixes
-    either.
+    drawn uniformly in the workspace rectangle. ``reset(options=...)`` with ``"goal"`` (x, y)
+    [m], and ``"qpos"`` [rad] or ``"ee_pos"`` [m] (through :meth:`inverse_kinematics`) fixes
+    them.
 
     ## Episode End
     Truncation by the registered time limit (200 steps = 4 s). Like Reacher the episode does
@@ -258,6 +259,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         l2 = float(np.linalg.norm(m.site_pos[site]))
         q2 = min(abs(m.jnt_range[ids[1], 0]), abs(m.jnt_range[ids[1], 1]))
         self.lever_arms = (math.sqrt(l1 * l1 + l2 * l2 + 2 * l1 * l2 * math.cos(q2)), l2)
+        self.link_lengths = (l1, l2)
 
     def default_servo_params(self, servo: str) -> dict[str, Any]:
         """The env's default gains for a servo name in this env's space."""
@@ -384,6 +386,25 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             self.data.mocap_pos[self._obstacle_mocap] = (pos[0], pos[1], z)
         mujoco.mj_forward(self.model, self.data)
 
+    def inverse_kinematics(self, ee_pos: np.ndarray) -> np.ndarray:
+        """Joint angles [rad] (elbow bent counter-clockwise) placing the end effector at ``ee_pos``.
+
+        Raises:
+            ValueError: If ``ee_pos`` is not a finite (x, y) reachable within the joint limits.
+        """
+        xy = np.asarray(ee_pos, dtype=np.float64)
+        if xy.shape != (2,) or not np.all(np.isfinite(xy)):
+            raise ValueError(f"ee_pos must be a finite (x, y), got {ee_pos!r}")
+        l1, l2 = self.link_lengths
+        c2 = (xy @ xy - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+        q2 = math.acos(min(max(c2, -1.0), 1.0))
+        q1 = math.atan2(xy[1], xy[0]) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+        q = np.array([q1, q2])
+        lo, hi = self._jnt_range
+        if abs(c2) > 1 or np.any(q < lo) or np.any(q > hi):
+            raise ValueError(f"ee_pos {xy} is not reachable within the joint limits")
+        return q
+
     @property
     def goal(self) -> np.ndarray:
         """Current goal position [m]."""
@@ -403,10 +424,14 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         options = options or {}
         m, d = self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, self._home_key)
+        if "qpos" in options and "ee_pos" in options:
+            raise ValueError("give options['qpos'] or options['ee_pos'], not both")
         if "qpos" in options:
             q = np.asarray(options["qpos"], dtype=np.float64)
             if q.shape != (2,) or not np.all(np.isfinite(q)):
                 raise ValueError(f"options['qpos'] must be two finite angles, got {q!r}")
+        elif "ee_pos" in options:
+            q = self.inverse_kinematics(options["ee_pos"])
         else:
             noise = self.np_random.uniform(-self.reset_noise_scale, self.reset_noise_scale, 2)
             q = d.qpos[self._qadr] + noise
