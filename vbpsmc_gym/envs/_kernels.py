@@ -12,12 +12,14 @@ from numba import njit
 
 from vbpsmc_gym.servos.kernels import tick
 
-# fcfg: float configuration.
-SPEED_THR, POWER, FORCE_BOUND = 0, 1, 2  # FORCE_BOUND.. holds n bounds, then n lows, n highs
+# fcfg: float configuration: [speed threshold, power, force bounds (n), joint lows (nj),
+# joint highs (nj), ctrl lows (nj), ctrl highs (nj)].
+SPEED_THR, POWER, FORCE_BOUND = 0, 1, 2
 # stats: per env step.
 SPEED_MAX, FORCE_MAX, FORCE_RATIO_MAX, N_SPEED, N_FORCE, N_LIMIT = range(6)
 N_STATS = 6
-# rec columns: ee_pos (2), ee_vel (2), command (n), proxy (n), force (n), torque (nj).
+# rec columns: ee_pos (2), ee_vel (2), command (n), proxy (n), force (n), torque (nj), and one
+# column the env fills: contact force.
 
 
 @njit(cache=True)
@@ -68,27 +70,9 @@ def observe(  # pragma: no cover - compiled
 
 @njit(cache=True)
 def substep(  # pragma: no cover - compiled
-    law,
-    axis,
-    joint_space,
-    prm,
-    st,
-    out,
-    cmd,
-    p,
-    xpos,
-    xanchor,
-    xaxis,
-    qpos,
-    qvel,
-    ctrl,
-    idx,
-    fcfg,
-    stats,
-    jacp,
-    rec,
-    row,
-):
+    law, axis, joint_space, prm, st, out, cmd, p, xpos, xanchor, xaxis, qpos, qvel, ctrl, idx,
+    fcfg, stats, jacp, rec, row, noise, noise_row,
+):  # fmt: skip
     """One servo tick at the current (forward-computed) state.
 
     ``law``, ``axis``: servo law id and whether bounds are per coordinate; ``joint_space``:
@@ -98,7 +82,9 @@ def substep(  # pragma: no cover - compiled
     (``ctrl`` is written); ``idx``: ``[site, dofs, qpos addresses, actuators, joint ids]``;
     ``fcfg``: ``[speed threshold, power, force bounds (n), joint lows, joint highs]``;
     ``stats``: step statistics, updated in place; ``jacp``: scratch ``(2, nj)`` Jacobian;
-    ``rec``, ``row``: substep record and its row (-1: no record).
+    ``rec``, ``row``: substep record and its row (-1: no record); ``noise``, ``noise_row``:
+    encoder noise [rad] per joint and its row (-1: none), added to the measured angles (in
+    task space through the Jacobian, to first order: p + J δq).
     """
     n = cmd.shape[0]
     nj = (idx.shape[0] - 1) // 4
@@ -117,17 +103,29 @@ def substep(  # pragma: no cover - compiled
     else:
         p[0] = xpos[site, 0]
         p[1] = xpos[site, 1]
+    if noise_row >= 0:
+        for i in range(nj):
+            dq = noise[noise_row, i]
+            if joint_space:
+                p[i] += dq
+            else:
+                p[0] += jacp[0, i] * dq
+                p[1] += jacp[1, i] * dq
     tick(law, axis, prm, st, cmd, p, out)
     f = out[0]
     power = fcfg[POWER]
+    ctrl_lo = FORCE_BOUND + n + 2 * nj
     for i in range(nj):
         if joint_space:
             tau = f[i]
         else:
             tau = jacp[0, i] * f[0] + jacp[1, i] * f[1]  # τ = Jᵀ f (statically equivalent)
-        ctrl[idx[1 + 2 * nj + i]] = power * tau
+        # What the motor delivers: its torque limit (MuJoCo would clamp ctrl the same way),
+        # times the power available.
+        tau = power * min(max(tau, fcfg[ctrl_lo + i]), fcfg[ctrl_lo + nj + i])
+        ctrl[idx[1 + 2 * nj + i]] = tau
         if row >= 0:
-            rec[row, 4 + 3 * n + i] = power * tau
+            rec[row, 4 + 3 * n + i] = tau
     speed = np.sqrt(vx * vx + vy * vy)
     if speed > stats[SPEED_MAX]:
         stats[SPEED_MAX] = speed

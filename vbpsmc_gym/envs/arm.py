@@ -209,7 +209,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._obs = np.zeros(self.observation_space.shape)
         self._p = np.zeros(2)
         self._stats = np.zeros(kern.N_STATS)
-        n_rec = 4 + 3 * 2 + len(JOINTS)
+        n_rec = 4 + 3 * 2 + len(JOINTS) + 1
         self._rec = np.zeros((self.n_substeps, n_rec))
         self._no_rec = np.zeros((1, n_rec))
         self._goal = np.zeros(2)
@@ -218,6 +218,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._renderer: mujoco.Renderer | None = None
         self._viewer: Any = None
         self._needs_reset = True
+        self._no_noise = np.zeros((1, len(JOINTS)))
+        self._contact_buf = np.zeros(6)
+        # Hooks for abnormal events (vbpsmc_gym.faults): both are reset by reset().
+        self.power = 1.0  # fraction of the servo's torque the motors deliver
+        self.sensor_noise = 0.0  # std of encoder noise on the measured joint angles [rad]
 
     # ----------------------------------------------------------------------------- set-up
     def _lookup_ids(self) -> None:
@@ -238,6 +243,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._dofs = np.array([m.jnt_dofadr[j] for j in ids])
         self._qadr = np.array([m.jnt_qposadr[j] for j in ids])
         self._jnt_range = (m.jnt_range[ids, 0].copy(), m.jnt_range[ids, 1].copy())
+        limited = m.actuator_ctrllimited[act].astype(bool)
+        self._ctrl_range = (
+            np.where(limited, m.actuator_ctrlrange[act, 0], -np.inf),
+            np.where(limited, m.actuator_ctrlrange[act, 1], np.inf),
+        )
         self._jnt_ids = np.array(ids)
         # Every joint must move the end effector (a serial chain), for ee_jacobian().
         for jid in ids:
@@ -318,6 +328,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         fcfg = [self.speed_limit * (1.0 + self.speed_tolerance), 1.0]
         fcfg += list(np.broadcast_to(self.force_bound, (2,)))
         fcfg += list(self._jnt_range[0]) + list(self._jnt_range[1])
+        fcfg += list(self._ctrl_range[0]) + list(self._ctrl_range[1])
         self._fcfg = np.array(fcfg, dtype=np.float64)
         if not getattr(self, "_needs_reset", True):
             self.servo.reset(self._measure(), self._command)
@@ -374,17 +385,36 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         )
         return self._obs.copy()
 
-    def place_obstacle(self, pos: np.ndarray | None) -> None:
-        """Move the obstacle's centre to ``pos = (x, y)`` [m] in the arm's plane (None: park it)."""
+    def place_obstacle(self, pos: np.ndarray | None, yaw: float = 0.0) -> None:
+        """Move the obstacle (a 0.04 x 0.2 m wall) into the arm's plane, or park it.
+
+        Args:
+            pos: Centre ``(x, y)`` [m], or ``None`` to park it out of reach.
+            yaw: Rotation about z [rad]; 0 puts the wall's long side along y.
+        """
+        d = self.data
         if pos is None:
-            self.data.mocap_pos[self._obstacle_mocap] = self._obstacle_home
+            d.mocap_pos[self._obstacle_mocap] = self._obstacle_home
+            d.mocap_quat[self._obstacle_mocap] = (1.0, 0.0, 0.0, 0.0)
+            self.obstacle_placed = False
         else:
             pos = np.asarray(pos, dtype=np.float64)
-            if pos.shape != (2,) or not np.all(np.isfinite(pos)):
+            if pos.shape != (2,) or not np.all(np.isfinite(pos)) or not math.isfinite(yaw):
                 raise ValueError(f"obstacle position must be a finite (x, y), got {pos!r}")
-            z = self.data.site_xpos[self._site_id, 2]  # the arm's plane
-            self.data.mocap_pos[self._obstacle_mocap] = (pos[0], pos[1], z)
-        mujoco.mj_forward(self.model, self.data)
+            z = d.site_xpos[self._site_id, 2]  # the arm's plane
+            d.mocap_pos[self._obstacle_mocap] = (pos[0], pos[1], z)
+            d.mocap_quat[self._obstacle_mocap] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+            self.obstacle_placed = True
+        mujoco.mj_forward(self.model, d)
+
+    def _contact_force(self) -> float:
+        """Sum of the normal forces [N] of the current contacts (all involve the obstacle)."""
+        total = 0.0
+        buf = self._contact_buf
+        for i in range(self.data.ncon):
+            mujoco.mj_contactForce(self.model, self.data, i, buf)
+            total += buf[0]
+        return total
 
     def inverse_kinematics(self, ee_pos: np.ndarray) -> np.ndarray:
         """Joint angles [rad] (elbow bent counter-clockwise) placing the end effector at ``ee_pos``.
@@ -404,6 +434,30 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if abs(c2) > 1 or np.any(q < lo) or np.any(q > hi):
             raise ValueError(f"ee_pos {xy} is not reachable within the joint limits")
         return q
+
+    def action_for(self, ee_pos: np.ndarray) -> np.ndarray:
+        """The (unclipped) action whose command puts the end effector at ``ee_pos`` [m].
+
+        In task space this inverts the affine map onto the workspace; in joint space it goes
+        through :meth:`inverse_kinematics`. Values outside [-1, 1] mean "not commandable".
+        """
+        target = np.asarray(ee_pos, dtype=np.float64)
+        if self.joint_space:
+            target = self.inverse_kinematics(target)
+        low, high = self.workspace
+        return (2.0 * (target - low) / (high - low) - 1.0).astype(np.float32)
+
+    def set_goal(self, goal: np.ndarray) -> None:
+        """Move the goal (and its marker) to ``goal = (x, y)`` [m]."""
+        goal = np.asarray(goal, dtype=np.float64)
+        if goal.shape != (2,) or not np.all(np.isfinite(goal)):
+            raise ValueError(f"goal must be a finite (x, y), got {goal!r}")
+        self._goal = goal.copy()
+        self.data.mocap_pos[self._goal_mocap, :2] = goal
+
+    def observation(self) -> np.ndarray:
+        """The observation of the current state (what ``step`` and ``reset`` return)."""
+        return self._get_obs()
 
     @property
     def goal(self) -> np.ndarray:
@@ -443,9 +497,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                 raise ValueError(f"options['goal'] must be a finite (x, y), got {goal!r}")
         else:
             goal = self.np_random.uniform(*self.goal_region)
-        self._goal = goal
-        d.mocap_pos[self._goal_mocap, :2] = goal
-        mujoco.mj_forward(m, d)
+        self.set_goal(goal)
+        self.power = 1.0
+        self.sensor_noise = 0.0
+        self.place_obstacle(None)  # also runs mj_forward
         p0 = self._measure()
         self._command = p0.copy()
         self._action = self._to_action(p0)
@@ -493,35 +548,32 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         xpos, xanchor, xaxis, qpos, qvel, ctrl = self._views
         record = self.record_substeps
         rec_buf = rec if record else self._no_rec
+        fcfg[kern.POWER] = self.power
+        if self.sensor_noise > 0:
+            noise = self.np_random.normal(0.0, self.sensor_noise, (self.n_substeps, 2))
+        else:
+            noise = self._no_noise
+        noisy = self.sensor_noise > 0
+        contact_max = 0.0
         substep, step1, step2 = kern.substep, mujoco.mj_step1, mujoco.mj_step2
         # The substep loop: the servo runs at every physics tick on the state that mj_step1
         # has just computed (positions, velocities, contacts at time k), then mj_step2 applies
         # its torques and integrates to k + 1.
         for i in range(self.n_substeps):
+            # fmt: off
             substep(
-                law,
-                axis,
-                joint,
-                prm,
-                st,
-                out,
-                cmd,
-                p,
-                xpos,
-                xanchor,
-                xaxis,
-                qpos,
-                qvel,
-                ctrl,
-                idx,
-                fcfg,
-                stats,
-                jacp,
-                rec_buf,
-                i if record else -1,
+                law, axis, joint, prm, st, out, cmd, p, xpos, xanchor, xaxis, qpos, qvel, ctrl,
+                idx, fcfg, stats, jacp, rec_buf, i if record else -1, noise, i if noisy else -1,
             )
+            # fmt: on
             if d.ncon:
                 n_contact += 1
+                force = self._contact_force()
+                contact_max = max(contact_max, force)
+                if record:
+                    rec[i, -1] = force
+            elif record:
+                rec[i, -1] = 0.0
             step2(m, d)
             step1(m, d)
 
@@ -543,6 +595,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             "ee_speed_max": float(stats[kern.SPEED_MAX]),
             "force_max": float(stats[kern.FORCE_MAX]),
             "force_ratio_max": float(stats[kern.FORCE_RATIO_MAX]),
+            "contact_force_max": contact_max,
             "command": self._command.copy(),
             "proxy": st[2] + st[1] / prm[3],  # p(k) + ∇a(k)/T, eq. (14e)
             "goal": self._goal.copy(),
@@ -572,7 +625,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                 "command": rec[:, 4 : 4 + n].copy(),
                 "proxy": rec[:, 4 + n : 4 + 2 * n].copy(),
                 "force": rec[:, 4 + 2 * n : 4 + 3 * n].copy(),
-                "torque": rec[:, 4 + 3 * n :].copy(),
+                "torque": rec[:, 4 + 3 * n : -1].copy(),
+                "contact_force": rec[:, -1].copy(),
             }
         if unstable:
             self._needs_reset = True

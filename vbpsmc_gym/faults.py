@@ -1,0 +1,427 @@
+"""Abnormal events of the paper, as Gymnasium wrappers: wrong commands, power loss, contacts.
+
+The paper's motivation (Section I) is what a stiff position servo does at *abnormal events*:
+"unexpected environment contacts, temporal power failures, and wrong position commands from a
+higher-level controller". Each wrapper here injects one kind of event into a ``VBPSMCArm-v0``
+env; every random choice is drawn from the env's ``np_random`` in :meth:`reset`, so a seed fixes
+the whole schedule, and the schedule does not depend on the servo (paired comparisons).
+
+Events act at the policy period (``env.unwrapped.dt``, 0.02 s): a window starts at a policy
+step and lasts a whole number of steps. Each wrapper reports ``info["faults"][name]`` (``True``
+while its event is active). Wrap the env returned by ``gym.make`` directly (before any
+observation wrapper): :class:`ContactObstacle` re-reads the observation after moving the goal.
+
+| name | wrapper | event |
+|---|---|---|
+| ``command_spike`` | :class:`CommandSpike` | the command jumps to the corner farthest from the goal |
+| ``power_loss`` | :class:`PowerLoss` | the motors deliver no torque; the servo keeps running |
+| ``contact`` | :class:`ContactObstacle` | a wall stands between the arm and its goal |
+| ``sensor_noise`` | :class:`SensorNoise` | Gaussian encoder noise on the measured joint angles |
+| ``command_delay`` | :class:`CommandDelay` | the policy's commands arrive k policy steps late |
+
+Presets (:data:`PRESETS`): ``none``, ``easy``, ``medium``, ``hard``; :func:`apply_faults`
+wraps an env with a preset or a list of event names.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from collections.abc import Sequence
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.core import ActType, ObsType
+
+FaultSpec = tuple[str, dict[str, Any]]
+
+
+def _base(env: gym.Env) -> Any:
+    base = env.unwrapped
+    if not hasattr(base, "set_servo"):
+        raise TypeError(f"fault wrappers need a VBPSMCArm env, got {type(base).__name__}")
+    return base
+
+
+def _mark(info: dict[str, Any], name: str, active: bool) -> dict[str, Any]:
+    info.setdefault("faults", {})[name] = active
+    return info
+
+
+def _check_window(start: tuple[float, float], duration: float) -> tuple[tuple[float, float], float]:
+    lo, hi = (float(start[0]), float(start[1]))
+    if not (0 <= lo <= hi and math.isfinite(hi)):
+        raise ValueError(f"start must be a range 0 <= low <= high [s], got {start!r}")
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration must be positive [s], got {duration!r}")
+    return (lo, hi), float(duration)
+
+
+class _WindowFault(
+    gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs
+):
+    """An event active during ``[t0, t0 + duration)``, ``t0`` drawn uniformly in ``start`` [s]."""
+
+    name = ""
+
+    def __init__(
+        self, env: gym.Env[ObsType, ActType], start: tuple[float, float], duration: float
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, start=start, duration=duration)
+        gym.Wrapper.__init__(self, env)
+        self.base = _base(env)
+        self.start, self.duration = _check_window(start, duration)
+        self._t = 0
+        self._first = self._last = -1
+
+    def _draw_window(self) -> None:
+        dt = self.base.dt
+        t0 = self.np_random.uniform(*self.start)
+        self._first = round(t0 / dt)
+        self._last = self._first + max(1, round(self.duration / dt))  # exclusive
+        self._t = 0
+
+    @property
+    def window(self) -> tuple[float, float]:
+        """This episode's event window ``(t_start, t_end)`` [s] in env time."""
+        return self._first * self.base.dt, self._last * self.base.dt
+
+    def _active(self) -> bool:
+        return self._first <= self._t < self._last
+
+
+class CommandSpike(_WindowFault[ObsType, ActType]):
+    """Wrong position commands: for ``duration`` s the command jumps to a far point, then returns.
+
+    The far point is the corner of the command rectangle (``env.unwrapped.workspace``) farthest
+    from the goal, the worst wrong command the action space allows; the policy's own commands
+    resume afterwards.
+
+    Args:
+        env: A ``VBPSMCArm-v0`` env.
+        start: Range [s] in which the spike starts (uniform).
+        duration: Length of the spike [s].
+
+    Example:
+        >>> import gymnasium as gym, vbpsmc_gym
+        >>> from vbpsmc_gym.faults import CommandSpike
+        >>> env = CommandSpike(gym.make("VBPSMCArm-v0"), start=(0.5, 1.0), duration=0.3)
+        >>> obs, info = env.reset(seed=0)
+        >>> round(env.window[1] - env.window[0], 2)
+        0.3
+    """
+
+    name = "command_spike"
+
+    def __init__(
+        self,
+        env: gym.Env[ObsType, ActType],
+        start: tuple[float, float] = (0.5, 2.0),
+        duration: float = 0.4,
+    ) -> None:
+        super().__init__(env, start, duration)
+        self._spike = np.zeros(2, np.float32)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[ObsType, dict[str, Any]]:
+        """Reset the env and draw this episode's spike time."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._draw_window()
+        goal_action = np.clip(self.base.action_for(self.base.goal), -1, 1)
+        corners = np.array([[-1, -1], [-1, 1], [1, -1], [1, 1]], np.float32)
+        self._spike = corners[np.argmax(np.linalg.norm(corners - goal_action, axis=1))]
+        return obs, _mark(info, self.name, False)
+
+    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Replace the policy's action by the spike while the event is active."""
+        active = self._active()
+        obs, reward, terminated, truncated, info = self.env.step(
+            self._spike.copy() if active else action  # type: ignore[arg-type]
+        )
+        self._t += 1
+        return obs, reward, terminated, truncated, _mark(info, self.name, active)
+
+
+class PowerLoss(_WindowFault[ObsType, ActType]):
+    """Temporary power failure: the motors deliver no torque for ``duration`` s.
+
+    The servo keeps running, unaware, as a real controller would (its integrator may wind
+    up); when power returns, the command has moved on.
+
+    Args:
+        env: A ``VBPSMCArm-v0`` env.
+        start: Range [s] in which the power fails (uniform).
+        duration: Length of the outage [s].
+
+    Example:
+        >>> import gymnasium as gym, vbpsmc_gym
+        >>> from vbpsmc_gym.faults import PowerLoss
+        >>> env = PowerLoss(gym.make("VBPSMCArm-v0"), start=(0.0, 0.0), duration=0.2)
+        >>> obs, info = env.reset(seed=0)
+        >>> obs, r, term, trunc, info = env.step(env.action_space.sample())
+        >>> info["faults"]["power_loss"], env.unwrapped.power
+        (True, 1.0)
+    """
+
+    name = "power_loss"
+
+    def __init__(
+        self,
+        env: gym.Env[ObsType, ActType],
+        start: tuple[float, float] = (0.1, 1.0),
+        duration: float = 0.5,
+    ) -> None:
+        super().__init__(env, start, duration)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[ObsType, dict[str, Any]]:
+        """Reset the env (power on) and draw this episode's outage."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._draw_window()
+        return obs, _mark(info, self.name, False)
+
+    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step with the power off while the event is active."""
+        active = self._active()
+        self.base.power = 0.0 if active else 1.0
+        try:
+            obs, reward, terminated, truncated, info = self.env.step(action)
+        finally:
+            self.base.power = 1.0
+        self._t += 1
+        return obs, reward, terminated, truncated, _mark(info, self.name, active)
+
+
+class ContactObstacle(
+    gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs
+):
+    """Unexpected contact: a wall stands between the arm and its goal from the start.
+
+    At reset the goal is redrawn (uniformly in the goal region, from ``np_random``) until it
+    lies at least ``min_distance`` from the end effector, and the obstacle (a 0.04 m thick,
+    0.2 m wide wall) is placed across the straight path at ``fraction`` of the way, so the
+    commanded goal lies behind it.
+
+    Args:
+        env: A ``VBPSMCArm-v0`` env.
+        fraction: Where along the start-goal segment the wall's centre stands (0-1).
+        min_distance: Minimum start-goal distance [m].
+
+    Example:
+        >>> import gymnasium as gym, vbpsmc_gym
+        >>> from vbpsmc_gym.faults import ContactObstacle
+        >>> env = ContactObstacle(gym.make("VBPSMCArm-v0"))
+        >>> obs, info = env.reset(seed=0)
+        >>> env.unwrapped.obstacle_placed
+        True
+    """
+
+    name = "contact"
+
+    def __init__(
+        self, env: gym.Env[ObsType, ActType], fraction: float = 0.5, min_distance: float = 0.2
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, fraction=fraction, min_distance=min_distance)
+        gym.Wrapper.__init__(self, env)
+        if not 0.0 < fraction < 1.0:
+            raise ValueError(f"fraction must be in (0, 1), got {fraction!r}")
+        if not 0.1 <= min_distance <= 0.4:
+            raise ValueError(f"min_distance must be in [0.1, 0.4] m, got {min_distance!r}")
+        self.base = _base(env)
+        self.fraction, self.min_distance = float(fraction), float(min_distance)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[ObsType, dict[str, Any]]:
+        """Reset the env, move the goal away if needed and put the wall in the way."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        base = self.base
+        ee = base.data.site_xpos[base._site_id, :2].copy()
+        goal = base.goal
+        fixed = options is not None and "goal" in options
+        for _ in range(1000):
+            if fixed or np.linalg.norm(goal - ee) >= self.min_distance:
+                break
+            goal = self.np_random.uniform(*base.goal_region)
+        base.set_goal(goal)
+        path = goal - ee
+        centre = ee + self.fraction * path
+        # The wall's long side (local y) across the path.
+        base.place_obstacle(centre, yaw=math.atan2(path[1], path[0]))
+        obs = base.observation()  # the goal may have moved
+        info = {**info, "goal": base.goal, "obstacle": centre}
+        return obs, _mark(info, self.name, False)
+
+    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the env; the event is active while the arm touches the wall."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return (
+            obs,
+            reward,
+            terminated,
+            truncated,
+            _mark(info, self.name, info["contact_force_max"] > 0),
+        )
+
+
+class SensorNoise(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs):
+    """Encoder noise: the servo measures joint angles with Gaussian noise of ``std`` rad.
+
+    Drawn at every 1 kHz tick from ``np_random``; in task space the servo sees
+    ``p + J δq``. The observation is not noisy (the policy's own sensing is a separate matter).
+
+    Args:
+        env: A ``VBPSMCArm-v0`` env.
+        std: Standard deviation of the angle noise [rad].
+
+    Example:
+        >>> import gymnasium as gym, vbpsmc_gym
+        >>> from vbpsmc_gym.faults import SensorNoise
+        >>> env = SensorNoise(gym.make("VBPSMCArm-v0"), std=1e-5)
+        >>> obs, info = env.reset(seed=0)
+        >>> env.unwrapped.sensor_noise
+        1e-05
+    """
+
+    name = "sensor_noise"
+
+    def __init__(self, env: gym.Env[ObsType, ActType], std: float = 3e-5) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, std=std)
+        gym.Wrapper.__init__(self, env)
+        if not (std >= 0 and math.isfinite(std)):
+            raise ValueError(f"std must be >= 0 [rad], got {std!r}")
+        self.base = _base(env)
+        self.std = float(std)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[ObsType, dict[str, Any]]:
+        """Reset the env (which clears the noise) and switch the noise on."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.base.sensor_noise = self.std
+        return obs, _mark(info, self.name, self.std > 0)
+
+    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the env with noisy encoders."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, _mark(info, self.name, self.std > 0)
+
+
+class CommandDelay(
+    gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs
+):
+    """Commands arrive ``steps`` policy steps late (an RWRL-style delay).
+
+    Until the first delayed action arrives the servo keeps holding its reset command.
+
+    Args:
+        env: A ``VBPSMCArm-v0`` env.
+        steps: Delay in policy steps (0 = none).
+
+    Example:
+        >>> import gymnasium as gym, numpy as np, vbpsmc_gym
+        >>> from vbpsmc_gym.faults import CommandDelay
+        >>> env = CommandDelay(gym.make("VBPSMCArm-v0"), steps=2)
+        >>> obs, info = env.reset(seed=0)
+        >>> held = info["command"]
+        >>> obs, r, term, trunc, info = env.step(np.ones(2, np.float32))
+        >>> bool(np.allclose(info["command"], held))
+        True
+    """
+
+    name = "command_delay"
+
+    def __init__(self, env: gym.Env[ObsType, ActType], steps: int = 1) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, steps=steps)
+        gym.Wrapper.__init__(self, env)
+        if int(steps) != steps or steps < 0:
+            raise ValueError(f"steps must be a non-negative integer, got {steps!r}")
+        self.base = _base(env)
+        self.steps = int(steps)
+        self._queue: collections.deque[np.ndarray] = collections.deque()
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[ObsType, dict[str, Any]]:
+        """Reset the env and fill the queue with the hold command."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        hold = self.base._action.astype(np.float32)
+        self._queue = collections.deque([hold.copy() for _ in range(self.steps)])
+        return obs, _mark(info, self.name, self.steps > 0)
+
+    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the env with the action given ``steps`` steps ago."""
+        self._queue.append(np.array(action, dtype=np.float32, copy=True))
+        obs, reward, terminated, truncated, info = self.env.step(self._queue.popleft())  # type: ignore[arg-type]
+        return obs, reward, terminated, truncated, _mark(info, self.name, self.steps > 0)
+
+
+WRAPPERS: dict[str, type[gym.Wrapper]] = {
+    "command_spike": CommandSpike,
+    "power_loss": PowerLoss,
+    "contact": ContactObstacle,
+    "sensor_noise": SensorNoise,
+    "command_delay": CommandDelay,
+}
+
+#: Presets combining the events; parameters in the wrappers' units (s, rad, policy steps).
+PRESETS: dict[str, list[FaultSpec]] = {
+    "none": [],
+    "easy": [
+        ("command_spike", {"duration": 0.2}),
+        ("sensor_noise", {"std": 1e-5}),
+    ],
+    "medium": [
+        ("command_spike", {"duration": 0.4}),
+        ("power_loss", {"duration": 0.3}),
+        ("sensor_noise", {"std": 3e-5}),
+        ("command_delay", {"steps": 1}),
+    ],
+    "hard": [
+        ("command_spike", {"duration": 0.6}),
+        ("power_loss", {"duration": 0.6}),
+        ("contact", {}),
+        ("sensor_noise", {"std": 1e-4}),
+        ("command_delay", {"steps": 2}),
+    ],
+}
+
+
+def fault_specs(faults: str | Sequence[str | FaultSpec]) -> list[FaultSpec]:
+    """Normalise a preset name, an event name or a list of names/specs to ``(name, kwargs)``.
+
+    Raises:
+        ValueError: For an unknown preset or event name, listing the valid ones.
+    """
+    if isinstance(faults, str):
+        if faults in PRESETS:
+            return [(n, dict(kw)) for n, kw in PRESETS[faults]]
+        faults = [faults]
+    specs: list[FaultSpec] = []
+    for item in faults:
+        name, kwargs = (item, {}) if isinstance(item, str) else (item[0], dict(item[1]))
+        if name not in WRAPPERS:
+            raise ValueError(
+                f"unknown fault {name!r}; valid events: {list(WRAPPERS)}, presets: {list(PRESETS)}"
+            )
+        specs.append((name, kwargs))
+    return specs
+
+
+def apply_faults(env: gym.Env, faults: str | Sequence[str | FaultSpec]) -> gym.Env:
+    """Wrap ``env`` with a preset (``"none"``, ``"easy"``, ``"medium"``, ``"hard"``) or events.
+
+    Example:
+        >>> import gymnasium as gym, vbpsmc_gym
+        >>> from vbpsmc_gym.faults import apply_faults
+        >>> env = apply_faults(gym.make("VBPSMCArm-v0"), "medium")
+        >>> obs, info = env.reset(seed=0)
+        >>> sorted(info["faults"])
+        ['command_delay', 'command_spike', 'power_loss', 'sensor_noise']
+    """
+    for name, kwargs in fault_specs(faults):
+        env = WRAPPERS[name](env, **kwargs)
+    return env
