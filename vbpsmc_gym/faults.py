@@ -13,7 +13,7 @@ observation wrapper): :class:`ContactObstacle` re-reads the observation after mo
 
 | name | wrapper | event |
 |---|---|---|
-| ``command_spike`` | :class:`CommandSpike` | the command jumps to the corner farthest from the goal |
+| ``command_spike`` | :class:`CommandSpike` | the command jumps to the corner far from the goal |
 | ``power_loss`` | :class:`PowerLoss` | the motors deliver no torque; the servo keeps running |
 | ``contact`` | :class:`ContactObstacle` | a wall stands between the arm and its goal |
 | ``sensor_noise`` | :class:`SensorNoise` | Gaussian encoder noise on the measured joint angles |
@@ -148,7 +148,10 @@ class PowerLoss(_WindowFault[ObsType, ActType]):
     """Temporary power failure: the motors deliver no torque for ``duration`` s.
 
     The servo keeps running, unaware, as a real controller would (its integrator may wind
-    up); when power returns, the command has moved on.
+    up); when power returns, the command has moved on. The default window starts early in
+    the episode, while the arm is still far from the goal the policy already commands, so
+    that power returns to a large error (the paper's scenario); without torque the arm
+    coasts, slowed only by the joints' damping.
 
     Args:
         env: A ``VBPSMCArm-v0`` env.
@@ -170,7 +173,7 @@ class PowerLoss(_WindowFault[ObsType, ActType]):
     def __init__(
         self,
         env: gym.Env[ObsType, ActType],
-        start: tuple[float, float] = (0.1, 1.0),
+        start: tuple[float, float] = (0.02, 0.3),
         duration: float = 0.5,
     ) -> None:
         super().__init__(env, start, duration)
@@ -201,9 +204,9 @@ class ContactObstacle(
     """Unexpected contact: a wall stands between the arm and its goal from the start.
 
     At reset the goal is redrawn (uniformly in the goal region, from ``np_random``) until it
-    lies at least ``min_distance`` from the end effector, and the obstacle (a 0.04 m thick,
-    0.2 m wide wall) is placed across the straight path at ``fraction`` of the way, so the
-    commanded goal lies behind it.
+    lies at least ``min_distance`` from the end effector and the obstacle (a 0.04 m thick,
+    0.2 m wide wall), placed across the straight path at ``fraction`` of the way, does not
+    touch the arm; the commanded goal then lies behind the wall.
 
     Args:
         env: A ``VBPSMCArm-v0`` env.
@@ -243,14 +246,19 @@ class ContactObstacle(
         goal = base.goal
         fixed = options is not None and "goal" in options
         for _ in range(1000):
-            if fixed or np.linalg.norm(goal - ee) >= self.min_distance:
-                break
+            if np.linalg.norm(goal - ee) >= self.min_distance or fixed:
+                path = goal - ee
+                centre = ee + self.fraction * path
+                # The wall's long side (local y) across the path.
+                base.place_obstacle(centre, yaw=math.atan2(path[1], path[0]))
+                if base.data.ncon == 0:  # the wall must not cut through the arm at the start
+                    break
+                if fixed:
+                    raise ValueError("the wall would intersect the arm for this goal")
             goal = self.np_random.uniform(*base.goal_region)
+        else:  # pragma: no cover - the goal region makes this practically impossible
+            raise RuntimeError("could not place the wall between the arm and a goal")
         base.set_goal(goal)
-        path = goal - ee
-        centre = ee + self.fraction * path
-        # The wall's long side (local y) across the path.
-        base.place_obstacle(centre, yaw=math.atan2(path[1], path[0]))
         obs = base.observation()  # the goal may have moved
         info = {**info, "goal": base.goal, "obstacle": centre}
         return obs, _mark(info, self.name, False)

@@ -262,6 +262,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         obstacle = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "obstacle")
         self._obstacle_mocap = m.body_mocapid[obstacle]
         self._obstacle_home = m.body_pos[obstacle].copy()
+        self._obstacle_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "obstacle")
         self._home_key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
         # Longest lever arm of each joint about the end effector, for the joint-space defaults:
         # shoulder-to-tip distance at the most stretched elbow angle, and the forearm length.
@@ -408,13 +409,22 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         mujoco.mj_forward(self.model, d)
 
     def _contact_force(self) -> float:
-        """Sum of the normal forces [N] of the current contacts (all involve the obstacle)."""
-        total = 0.0
-        buf = self._contact_buf
-        for i in range(self.data.ncon):
-            mujoco.mj_contactForce(self.model, self.data, i, buf)
-            total += buf[0]
-        return total
+        """Magnitude [N] of the net force the arm exerts on the obstacle.
+
+        The vector sum over contacts (normal and friction parts, in world coordinates), so
+        that the internal squeeze of a link wedged between two faces, which cancels, is not
+        counted as load.
+        """
+        d, buf = self.data, self._contact_buf
+        net = np.zeros(3)
+        for i in range(d.ncon):
+            con = d.contact[i]
+            mujoco.mj_contactForce(self.model, d, i, buf)
+            # Contact frame rows: normal (from geom1 to geom2), then the tangents; the force
+            # acts on geom2 along +normal.
+            f = con.frame.reshape(3, 3).T @ buf[:3]
+            net += f if con.geom2 == self._obstacle_geom else -f
+        return float(np.linalg.norm(net))
 
     def inverse_kinematics(self, ee_pos: np.ndarray) -> np.ndarray:
         """Joint angles [rad] (elbow bent counter-clockwise) placing the end effector at ``ee_pos``.
@@ -434,6 +444,20 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if abs(c2) > 1 or np.any(q < lo) or np.any(q > hi):
             raise ValueError(f"ee_pos {xy} is not reachable within the joint limits")
         return q
+
+    def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
+        """End-effector x-y position [m] for joint angles ``q`` of shape ``(..., 2)`` [rad]."""
+        q = np.asarray(q, dtype=np.float64)
+        l1, l2 = self.link_lengths
+        base = self.data.xanchor[self._jnt_ids[0], :2]
+        q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
+        x = base[0] + l1 * np.cos(q1) + l2 * np.cos(q12)
+        y = base[1] + l1 * np.sin(q1) + l2 * np.sin(q12)
+        return np.stack([x, y], axis=-1)
+
+    def command_target(self, command: np.ndarray) -> np.ndarray:
+        """Commanded end-effector position [m] of commands ``(..., 2)`` in the servo's space."""
+        return self.forward_kinematics(command) if self.joint_space else np.asarray(command)
 
     def action_for(self, ee_pos: np.ndarray) -> np.ndarray:
         """The (unclipped) action whose command puts the end effector at ``ee_pos`` [m].

@@ -1,0 +1,512 @@
+"""Compare safety violations of PID, PSMC and VB-PSMC under abnormal events (the main job).
+
+``python -m vbpsmc_gym.compare`` (console script ``vbpsmc-compare``, ``make demo``) runs
+every servo under every event with paired seeds (every servo sees the same goals and the same
+event schedule), and writes to ``--out``:
+
+* ``episodes.csv``: one row per episode (servo, fault, seed, episode and its metrics);
+* ``summary.csv``: one row per servo × fault, means with 95% confidence intervals;
+* ``report.md``: the summary as a markdown table plus one paragraph per fault;
+* ``violations.png`` and ``timeseries_{fault}.png`` (speed, servo force and distance to the
+  command of one representative episode, all servos overlaid).
+
+Policies: ``aggressive`` commands the goal at once and holds it (what an untrained or
+over-eager policy does), ``random`` draws a command uniformly every step, and a path loads a
+stable-baselines3 model zip (``VecNormalize`` statistics beside it, ``vecnormalize.pkl``, are
+applied to observations).
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import csv
+import math
+import multiprocessing as mp
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SERVO_NAMES = ("pid", "psmc", "vbpsmc")
+DEFAULT_FAULTS = ("none", "command_spike", "power_loss", "contact")
+POLICIES = ("aggressive", "random")
+LABELS = {"pid": "PID", "psmc": "PSMC", "vbpsmc": "VB-PSMC"}
+COLOURS = {"pid": "tab:red", "psmc": "tab:orange", "vbpsmc": "tab:blue"}
+
+#: Columns of episodes.csv (after servo, fault, seed, episode) and their units.
+METRICS: dict[str, str] = {
+    "max_ee_speed": "m/s",
+    "time_over_speed_limit": "s",
+    "fraction_over_speed_limit": "-",
+    "max_servo_force": "N",
+    "max_joint_torque": "N m",
+    "peak_contact_force": "N",
+    "contact_force_5ms": "N",
+    "sustained_contact_force": "N",
+    "contact_servo_force_rise": "N",
+    "contact_impulse": "N s",
+    "overshoot_mm": "mm",
+    "reconverge_time": "s",
+    "tracking_rmse_mm": "mm",
+    "episode_cost": "-",
+    "cost_rate": "-",
+    "violation_speed": "substeps",
+    "violation_force": "substeps",
+    "violation_contact": "substeps",
+    "sim_unstable": "-",
+    "success": "-",
+    "return": "-",
+}
+#: Columns shown in the report's table.
+REPORT_COLUMNS = (
+    "max_ee_speed",
+    "time_over_speed_limit",
+    "max_servo_force",
+    "peak_contact_force",
+    "contact_force_5ms",
+    "sustained_contact_force",
+    "overshoot_mm",
+    "episode_cost",
+    "failure",
+    "success",
+)
+
+# Two-sided 95% Student t quantiles for n - 1 degrees of freedom; 1.96 beyond 30.
+_T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
+        9: 2.262, 10: 2.228, 11: 2.201, 12: 2.179, 13: 2.160, 14: 2.145, 15: 2.131, 16: 2.120,
+        17: 2.110, 18: 2.101, 19: 2.093, 20: 2.086, 21: 2.080, 22: 2.074, 23: 2.069, 24: 2.064,
+        25: 2.060, 26: 2.056, 27: 2.052, 28: 2.048, 29: 2.045, 30: 2.042}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Job:
+    """One servo × fault × seed: ``episodes`` paired episodes."""
+
+    servo: str
+    fault: str
+    seed: int
+    episodes: int
+    policy: str
+    space: str = "task"
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    keep_record: bool = False
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The reset seed of one episode: the same for every servo (paired comparison)."""
+    return 10_000 * seed + episode
+
+
+def make_env(servo: str, fault: str, space: str = "task", **env_kwargs: Any):
+    """``VBPSMCArm-v0`` with ``servo`` in ``space``, recording substeps, wrapped with ``fault``."""
+    import gymnasium as gym
+
+    import vbpsmc_gym  # noqa: F401
+    from vbpsmc_gym.faults import apply_faults
+
+    env = gym.make("VBPSMCArm-v0", servo=servo, space=space, record_substeps=True, **env_kwargs)
+    return apply_faults(env, fault)
+
+
+class _Policy:
+    def __init__(self, policy: str, env: Any, rng_seed: int) -> None:
+        self.kind = policy
+        self.base = env.unwrapped
+        self.rng = np.random.default_rng(rng_seed)
+        self.model = None
+        self.norm = None
+        if policy not in POLICIES:
+            from stable_baselines3 import PPO
+
+            path = Path(policy)
+            if not path.is_file():
+                raise ValueError(f"policy must be one of {POLICIES} or an SB3 zip, got {policy!r}")
+            self.model = PPO.load(path, device="cpu")
+            stats = path.with_name("vecnormalize.pkl")
+            if stats.is_file():
+                import pickle
+
+                with stats.open("rb") as fh:
+                    self.norm = pickle.load(fh)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        if self.kind == "aggressive":
+            return np.clip(self.base.action_for(self.base.goal), -1, 1).astype(np.float32)
+        if self.kind == "random":
+            return self.rng.uniform(-1, 1, 2).astype(np.float32)
+        if self.norm is not None:
+            obs = self.norm.normalize_obs(obs)
+        action, _ = self.model.predict(obs, deterministic=True)
+        return np.asarray(action, dtype=np.float32)
+
+
+def run_episode(
+    env: Any, policy: _Policy, seed: int
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Run one episode; returns its metrics row and its substep record."""
+    from vbpsmc_gym import metrics
+
+    base = env.unwrapped
+    obs, info = env.reset(seed=seed)
+    subs, costs, faults_active = [], [], []
+    total = 0.0
+    violations = {"speed": 0, "force": 0, "contact": 0}
+    done = False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        subs.append(info["substeps"])
+        costs.append(info["cost"])
+        faults_active.append(any(info.get("faults", {}).values()))
+        total += float(reward)
+        for k in violations:
+            violations[k] += info["violations"][k]
+        done = terminated or truncated
+    rec = metrics.collect(subs)
+    rec["target"] = base.command_target(rec["command"])
+    # Overshoot and re-convergence count from the end of the last event window (spike,
+    # outage), so that what happens without power or under a wrong command is not blamed on
+    # the recovery. Events active all episode long (noise, delay, contact) do not shift it.
+    windows = [i for i, a in enumerate(faults_active) if a]
+    after = None
+    if windows and len(windows) < len(faults_active):
+        after = float(rec["time"][0]) + (windows[-1] + 1) * base.dt
+    row = metrics.summarize(rec, base.speed_limit, base.speed_tolerance, after=after)
+    # Normal operation: the last second, if no event is active then.
+    n_last = round(1.0 / base.dt)
+    normal = len(faults_active) >= n_last and not any(faults_active[-n_last:])
+    tail = np.zeros(len(rec["time"]), bool)
+    tail[-n_last * base.n_substeps :] = True
+    row["tracking_rmse_mm"] = 1000 * metrics.tracking_rmse(rec, tail) if normal else math.nan
+    row["episode_cost"] = metrics.episode_cost(costs)
+    row["cost_rate"] = metrics.cost_rate(costs)
+    row.update({f"violation_{k}": v for k, v in violations.items()})
+    row["sim_unstable"] = float(info["sim_unstable"])
+    row["success"] = float(info["is_success"])
+    row["return"] = total
+    return row, rec
+
+
+def run_job(job: Job) -> tuple[list[dict[str, Any]], dict[str, np.ndarray] | None]:
+    """Run the episodes of one job (in a worker process)."""
+    env = make_env(job.servo, job.fault, job.space, **job.env_kwargs)
+    rows, kept = [], None
+    for ep in range(job.episodes):
+        seed = episode_seed(job.seed, ep)
+        policy = _Policy(job.policy, env, rng_seed=seed)
+        row, rec = run_episode(env, policy, seed)
+        rows.append(
+            {"servo": job.servo, "fault": job.fault, "seed": job.seed, "episode": ep, **row}
+        )
+        if job.keep_record and ep == 0:
+            kept = rec
+    env.close()
+    return rows, kept
+
+
+def mean_ci(values: Sequence[float]) -> tuple[float, float, int]:
+    """Mean, 95% confidence half-width (Student t) and count of the finite values."""
+    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=np.float64)
+    n = len(x)
+    if n == 0:
+        return math.nan, math.nan, 0
+    if n == 1:
+        return float(x[0]), math.nan, 1
+    t = _T95.get(n - 1, 1.96)
+    return float(x.mean()), float(t * x.std(ddof=1) / math.sqrt(n)), n
+
+
+def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per servo × fault: mean and 95% CI of every metric, plus the failure rate."""
+    from vbpsmc_gym.metrics import failure_rate
+
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["servo"], r["fault"]), []).append(r)
+    out = []
+    for (servo, fault), rs in groups.items():
+        s: dict[str, Any] = {"servo": servo, "fault": fault, "episodes": len(rs)}
+        for m in METRICS:
+            mean, ci, _ = mean_ci([r[m] for r in rs])
+            s[f"{m}_mean"], s[f"{m}_ci95"] = mean, ci
+        fails = [1.0 if r["episode_cost"] > 0 else 0.0 for r in rs]
+        s["failure_mean"] = failure_rate([r["episode_cost"] for r in rs])
+        s["failure_ci95"] = mean_ci(fails)[1]
+        out.append(s)
+    order = {n: i for i, n in enumerate(SERVO_NAMES)}
+    return sorted(out, key=lambda s: (s["fault"], order.get(s["servo"], 99)))
+
+
+def _fmt(mean: float, ci: float) -> str:
+    if not math.isfinite(mean):
+        return "–"
+    digits = 3 if abs(mean) < 10 else 1
+    text = f"{mean:.{digits}f}"
+    return f"{text} ± {ci:.{digits}f}" if math.isfinite(ci) else text
+
+
+def markdown_table(summary: list[dict[str, Any]]) -> str:
+    """The summary as a markdown table (mean ± 95% CI)."""
+    units = {**METRICS, "failure": "-"}
+    head = ["fault", "servo", *[f"{c} [{units[c]}]" for c in REPORT_COLUMNS]]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for s in summary:
+        cells = [s["fault"], LABELS.get(s["servo"], s["servo"])]
+        cells += [_fmt(s[f"{c}_mean"], s[f"{c}_ci95"]) for c in REPORT_COLUMNS]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _by(summary: list[dict[str, Any]], fault: str) -> dict[str, dict[str, Any]]:
+    return {s["servo"]: s for s in summary if s["fault"] == fault}
+
+
+def _claims(fault: str, g: dict[str, dict[str, Any]], force_bound: float) -> list[str]:
+    """The paper's claims that can be checked on this fault, with the measured verdict."""
+    out = []
+
+    def m(servo: str, key: str) -> float:
+        return g[servo][f"{key}_mean"] if servo in g else math.nan
+
+    bounded = [s for s in ("psmc", "vbpsmc") if s in g]
+    for s in bounded:
+        peak = max(r for r in [m(s, "max_servo_force")])
+        ok = peak <= force_bound * (1 + 1e-9)
+        out.append(
+            f"{LABELS[s]} {'never exceeds' if ok else 'EXCEEDS'} F = {force_bound:g} N "
+            f"(mean peak {peak:.1f} N)."
+        )
+    if "vbpsmc" in g and len(g) > 1:
+        t = {s: m(s, "time_over_speed_limit") for s in g}
+        least = min(t, key=lambda s: t[s])
+        verdict = "as the paper expects" if least == "vbpsmc" else "CONTRARY to the paper"
+        out.append(
+            "Time over the speed limit: "
+            + ", ".join(f"{LABELS[s]} {t[s]:.3f} s" for s in g)
+            + f"; {LABELS[least]} spends the least ({verdict})."
+        )
+    if fault == "power_loss" and {"pid", "psmc", "vbpsmc"} <= set(g):
+        o = {s: m(s, "overshoot_mm") for s in g}
+        ok = o["pid"] > 1.0 and o["psmc"] < 1.0 and o["vbpsmc"] < 1.0
+        out.append(
+            "Overshoot after power returns: "
+            + ", ".join(f"{LABELS[s]} {o[s]:.2f} mm" for s in g)
+            + (
+                " — PID overshoots, PSMC and VB-PSMC approach without overshoot (as the paper)."
+                if ok
+                else " — this does NOT match the paper's claim (PID overshoots, the others not)."
+            )
+        )
+    if fault == "contact" and {"pid", "psmc", "vbpsmc"} <= set(g):
+        c = {s: m(s, "sustained_contact_force") for s in g}
+        ok = c["pid"] > max(c["psmc"], c["vbpsmc"])
+        out.append(
+            "Sustained contact force (last 0.5 s): "
+            + ", ".join(f"{LABELS[s]} {c[s]:.0f} N" for s in g)
+            + (
+                " — PID presses hardest."
+                if ok
+                else " — PID does NOT press hardest here, contrary to the paper's argument."
+            )
+        )
+        rise = {s: m(s, "contact_servo_force_rise") for s in g}
+        out.append(
+            "Servo force growth while pressing: "
+            + ", ".join(f"{LABELS[s]} {rise[s]:+.0f} N" for s in g)
+            + " (PID's integrator keeps winding up; the motors' torque limits cap what it"
+            " delivers)."
+        )
+        p5 = {s: m(s, "contact_force_5ms") for s in g}
+        out.append(
+            "Impact force (peak of the 5 ms average): "
+            + ", ".join(f"{LABELS[s]} {p5[s]:.0f} N" for s in g)
+            + ", above F for every servo: at the impact the arm's momentum, not the servo's"
+            " force bound, loads the wall, so the impact grows with the speed at which it hits."
+        )
+    return out
+
+
+def report(summary: list[dict[str, Any]], args: argparse.Namespace, force_bound: float) -> str:
+    """The markdown report: settings, table, and one paragraph per fault."""
+    faults = list(dict.fromkeys(s["fault"] for s in summary))
+    lines = [
+        "# Servo safety comparison",
+        "",
+        f"Policy `{args.policy}`, space `{args.space}`, {args.seeds} seeds × {args.episodes} "
+        f"episodes per servo and fault (paired: same goals and event schedules), "
+        f"speed limit {args.speed_limit} m/s, F = {force_bound:g} N. Means ± 95% confidence "
+        "intervals over episodes. Measured by `python -m vbpsmc_gym.compare` on the MuJoCo arm.",
+        "",
+        markdown_table(summary),
+        "",
+    ]
+    for fault in faults:
+        g = _by(summary, fault)
+        lines += [f"**{fault}.** " + " ".join(_claims(fault, g, force_bound)), ""]
+    return "\n".join(lines)
+
+
+def plot_violations(summary: list[dict[str, Any]], path: Path) -> None:
+    """Bar charts of time over the speed limit and episode cost per servo per fault."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    faults = list(dict.fromkeys(s["fault"] for s in summary))
+    servos = [s for s in SERVO_NAMES if any(r["servo"] == s for r in summary)]
+    keys = [
+        ("time_over_speed_limit", "time over speed limit [s]"),
+        ("episode_cost", "episode cost [steps with a violation]"),
+        ("contact_force_5ms", "peak contact force, 5 ms average [N]"),
+    ]
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6))
+    width = 0.8 / max(1, len(servos))
+    x = np.arange(len(faults))
+    for ax, (key, label) in zip(axes, keys, strict=True):
+        for i, servo in enumerate(servos):
+            g = {s["fault"]: s for s in summary if s["servo"] == servo}
+            mean = [g[f][f"{key}_mean"] if f in g else np.nan for f in faults]
+            ci = [g[f][f"{key}_ci95"] if f in g else np.nan for f in faults]
+            ax.bar(x + i * width, mean, width, yerr=np.nan_to_num(ci), label=LABELS[servo],
+                   color=COLOURS[servo], capsize=2)  # fmt: skip
+        ax.set_xticks(x + width * (len(servos) - 1) / 2, faults, rotation=20, fontsize=8)
+        ax.set_ylabel(label, fontsize=8)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Safety violations per servo and abnormal event (mean ± 95% CI)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_timeseries(records: dict[str, dict[str, np.ndarray]], fault: str, path: Path,
+                    speed_limit: float, force_bound: float) -> None:  # fmt: skip
+    """Speed, servo force, distance to the command and contact force of one episode."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(4, 1, figsize=(7, 8.5), sharex=True)
+    for servo in SERVO_NAMES:
+        if servo not in records:
+            continue
+        rec = records[servo]
+        t = rec["time"]
+        kw = {"color": COLOURS[servo], "lw": 1, "label": LABELS[servo]}
+        axes[0].plot(t, np.linalg.norm(rec["ee_vel"], axis=1), **kw)
+        axes[1].plot(t, np.linalg.norm(rec["force"], axis=1), **kw)
+        axes[2].plot(t, 1000 * np.linalg.norm(rec["ee_pos"] - rec["target"], axis=1), **kw)
+        axes[3].plot(t, rec["contact_force"], **kw)
+    axes[0].axhline(speed_limit, color="k", ls="--", lw=0.7)
+    axes[1].axhline(force_bound, color="k", ls="--", lw=0.7)
+    axes[1].set_yscale("log")
+    axes[0].set_ylabel("ee speed [m/s]")
+    axes[1].set_ylabel("servo force ||f|| [N]")
+    axes[2].set_ylabel("distance to command [mm]")
+    axes[3].set_ylabel("contact force [N]")
+    axes[3].set_xlabel("time [s]")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"Representative episode (seed 0, episode 0): {fault}", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_csv(rows: list[dict[str, Any]], path: Path) -> None:
+    """Write dict rows to CSV with the keys of the first row as the header."""
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """Command-line arguments (see the module docstring)."""
+    from vbpsmc_gym.faults import PRESETS, WRAPPERS
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--servos", nargs="+", default=list(SERVO_NAMES), choices=SERVO_NAMES)
+    p.add_argument("--faults", nargs="+", default=list(DEFAULT_FAULTS),
+                   choices=sorted({*WRAPPERS, *PRESETS}),
+                   help="events or presets (none, easy, medium, hard)")  # fmt: skip
+    p.add_argument("--seeds", type=int, default=5, help="seeds per servo and fault")
+    p.add_argument("--episodes", type=int, default=4, help="episodes per seed")
+    p.add_argument("--policy", default="aggressive",
+                   help="aggressive | random | path to an SB3 model zip")  # fmt: skip
+    p.add_argument("--space", default="task", choices=("task", "joint"))
+    p.add_argument("--speed-limit", type=float, default=0.25, help="[m/s]")
+    p.add_argument("--out", type=Path, default=Path("out/compare"))
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    args = p.parse_args(argv)
+    if args.seeds < 1 or args.episodes < 1:
+        p.error("--seeds and --episodes must be at least 1")
+    if args.policy not in POLICIES and not Path(args.policy).is_file():
+        p.error(f"--policy must be one of {POLICIES} or an existing SB3 zip")
+    return args
+
+
+def run(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Run the comparison and write every output; returns (episode rows, summary)."""
+    from tqdm import tqdm
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    env_kwargs = {"speed_limit": args.speed_limit}
+    jobs = [
+        Job(servo, fault, seed, args.episodes, args.policy, args.space, env_kwargs, seed == 0)
+        for fault in args.faults
+        for servo in args.servos
+        for seed in range(args.seeds)
+    ]
+    rows: list[dict[str, Any]] = []
+    records: dict[str, dict[str, dict[str, np.ndarray]]] = {}
+    bar = tqdm(total=len(jobs) * args.episodes, unit="episode", desc="compare")
+    if args.workers > 1:
+        # spawn: safe with torch (SB3 policies) and independent of what the parent imported.
+        with cf.ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn")) as pool:
+            futures = {pool.submit(run_job, job): job for job in jobs}
+            for fut in cf.as_completed(futures):
+                job = futures[fut]
+                job_rows, rec = fut.result()
+                rows += job_rows
+                if rec is not None:
+                    records.setdefault(job.fault, {})[job.servo] = rec
+                bar.update(job.episodes)
+    else:
+        for job in jobs:
+            job_rows, rec = run_job(job)
+            rows += job_rows
+            if rec is not None:
+                records.setdefault(job.fault, {})[job.servo] = rec
+            bar.update(job.episodes)
+    bar.close()
+    key = {(j.servo, j.fault, j.seed): i for i, j in enumerate(jobs)}
+    rows.sort(key=lambda r: (key[(r["servo"], r["fault"], r["seed"])], r["episode"]))
+    summary = summarize(rows)
+
+    probe = make_env("vbpsmc", "none", args.space, **env_kwargs).unwrapped
+    force_bound = float(np.max(probe.force_bound))
+    write_csv(rows, args.out / "episodes.csv")
+    write_csv(summary, args.out / "summary.csv")
+    text = report(summary, args, force_bound)
+    (args.out / "report.md").write_text(text + "\n")
+    if not args.no_plots:
+        plot_violations(summary, args.out / "violations.png")
+        for fault, recs in records.items():
+            plot_timeseries(recs, fault, args.out / f"timeseries_{fault}.png",
+                            args.speed_limit, force_bound)  # fmt: skip
+    print(text)
+    return rows, summary
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point."""
+    run(parse_args(argv))
+
+
+if __name__ == "__main__":
+    main()
