@@ -76,8 +76,11 @@ def _workspace_grid(nx: int = 5, ny: int = 4) -> list[np.ndarray]:
     env = gym.make("VBPSMCArm-v0")
     low, high = env.unwrapped.workspace
     env.close()
-    return [np.array([x, y]) for x in np.linspace(low[0], high[0], nx) for y in
-            np.linspace(low[1], high[1], ny)]
+    return [
+        np.array([x, y])
+        for x in np.linspace(low[0], high[0], nx)
+        for y in np.linspace(low[1], high[1], ny)
+    ]
 
 
 # ------------------------------------------------------------------------------- structure

@@ -29,9 +29,7 @@ from vbpsmc_gym.servos import (
 )
 
 INF = math.inf
-SETTINGS = settings(
-    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
+SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 LAWS = {"pid": PID, "psmc": PSMC, "vbpsmc": VBPSMC}
 GAIN_NAMES = {"pid": "KBLT", "psmc": "KBLTFH", "vbpsmc": "KBLTFHV"}
 RTOL = 1e-9
@@ -653,12 +651,12 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize(("field", "value"), BAD)
-@pytest.mark.parametrize("law", list(LAWS))
+@pytest.mark.parametrize(
+    ("law", "field", "value"),
+    [(law, f, v) for law in LAWS for f, v in BAD if f in GAIN_NAMES[law]],
+)
 def test_bad_gain_raises_naming_field(law: str, field: str, value: float) -> None:
     """Non-positive, NaN (or, except F and V, infinite) gains raise, naming the parameter."""
-    if field not in GAIN_NAMES[law]:
-        pytest.skip(f"{law} has no {field}")
     with pytest.raises(ValueError, match=rf"\b{field}\b"):
         LAWS[law](**{field: value})
     with pytest.raises(ValueError, match=rf"\b{field}\b"):
@@ -737,12 +735,11 @@ def test_config_objects() -> None:
         PIDConfig(K=-5.0)
 
 
-@pytest.mark.parametrize("law", list(LAWS))
-@pytest.mark.parametrize("field", ["K", "B", "L", "F", "H", "V"])
+@pytest.mark.parametrize(
+    ("law", "field"), [(law, f) for law in LAWS for f in GAIN_NAMES[law] if f != "T"]
+)
 def test_vector_gains_rejected_with_l2(law: str, field: str) -> None:
     """With ``norm="l2"`` per-coordinate gains are rejected (eqs. 26-27 need scalars)."""
-    if field not in GAIN_NAMES[law]:
-        pytest.skip(f"{law} has no {field}")
     value = (1.0, 2.0)
     with pytest.raises(ValueError, match=rf"\b{field}\b"):
         LAWS[law](**{field: value})

@@ -439,6 +439,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         c2 = (xy @ xy - l1 * l1 - l2 * l2) / (2 * l1 * l2)
         q2 = math.acos(min(max(c2, -1.0), 1.0))
         q1 = math.atan2(xy[1], xy[0]) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+        q1 = math.remainder(q1, 2 * math.pi)  # into [-pi, pi], which holds the shoulder range
         q = np.array([q1, q2])
         lo, hi = self._jnt_range
         if abs(c2) > 1 or np.any(q < lo) or np.any(q > hi):
