@@ -1,13 +1,14 @@
 # Two commands set everything up on a fresh machine:
 #   make demo   - create .venv, install, run the main job (servo safety comparison)
 #   make test   - create .venv, install, run the test suite
+# and: make paper (Figs. 9 and 10), make bench (speed ratios), make step (one quick rollout).
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test bench paper step lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,6 +19,12 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
+	$(PY) -m vbpsmc_gym.compare --out out/compare
+
+paper: $(STAMP)
+	$(PY) -m vbpsmc_gym.paper --out out/paper
+
+step: $(STAMP)
 	$(PY) -m vbpsmc_gym.demo
 
 test: $(STAMP)

@@ -167,6 +167,7 @@ def run_episode(
         done = terminated or truncated
     rec = metrics.collect(subs)
     rec["target"] = base.command_target(rec["command"])
+    rec["fault_active"] = np.repeat(np.asarray(faults_active, dtype=bool), base.n_substeps)
     # Overshoot and re-convergence count from the end of the last event window (spike,
     # outage), so that what happens without power or under a wrong command is not blamed on
     # the recovery. Events active all episode long (noise, delay, contact) do not shift it.
@@ -220,7 +221,11 @@ def mean_ci(values: Sequence[float]) -> tuple[float, float, int]:
 
 
 def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per servo × fault: mean and 95% CI of every metric, plus the failure rate."""
+    """One row per servo × fault: mean and 95% CI of every metric, plus the failure rate.
+
+    Rows keep the order in which faults first appear in ``rows``, servos in PID, PSMC,
+    VB-PSMC order.
+    """
     from vbpsmc_gym.metrics import failure_rate
 
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
@@ -237,7 +242,8 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         s["failure_ci95"] = mean_ci(fails)[1]
         out.append(s)
     order = {n: i for i, n in enumerate(SERVO_NAMES)}
-    return sorted(out, key=lambda s: (s["fault"], order.get(s["servo"], 99)))
+    faults = {f: i for i, f in enumerate(dict.fromkeys(r["fault"] for r in rows))}
+    return sorted(out, key=lambda s: (faults[s["fault"]], order.get(s["servo"], 99)))
 
 
 def _fmt(mean: float, ci: float) -> str:
@@ -401,6 +407,14 @@ def plot_timeseries(records: dict[str, dict[str, np.ndarray]], fault: str, path:
         axes[1].plot(t, np.linalg.norm(rec["force"], axis=1), **kw)
         axes[2].plot(t, 1000 * np.linalg.norm(rec["ee_pos"] - rec["target"], axis=1), **kw)
         axes[3].plot(t, rec["contact_force"], **kw)
+    # Shade the event windows (the same for every servo: paired schedules).
+    rec = next(iter(records.values()))
+    active = rec["fault_active"].astype(int)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], active, [0]])))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        if b - a < len(active):  # an event that lasts all episode long is not shaded
+            for ax in axes:
+                ax.axvspan(rec["time"][a], rec["time"][b - 1], color="0.9", zorder=0)
     axes[0].axhline(speed_limit, color="k", ls="--", lw=0.7)
     axes[1].axhline(force_bound, color="k", ls="--", lw=0.7)
     axes[1].set_yscale("log")
@@ -410,7 +424,9 @@ def plot_timeseries(records: dict[str, dict[str, np.ndarray]], fault: str, path:
     axes[3].set_ylabel("contact force [N]")
     axes[3].set_xlabel("time [s]")
     axes[0].legend(fontsize=8)
-    fig.suptitle(f"Representative episode (seed 0, episode 0): {fault}", fontsize=10)
+    fig.suptitle(
+        f"Representative episode (seed 0, episode 0): {fault} (grey: event window)", fontsize=10
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

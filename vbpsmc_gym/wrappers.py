@@ -60,3 +60,60 @@ class SwapServo(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.Recor
     def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env with the swapped-in servo."""
         return self.env.step(action)
+
+
+class Gymnasium2SafetyGymnasium(
+    gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs
+):
+    """Safety-Gymnasium API: ``step`` gives ``(obs, reward, cost, terminated, truncated, info)``.
+
+    The cost is the env's ``info["cost"]`` (1.0 if any constraint was violated during the
+    step). Mirrors ``safety_gymnasium.wrappers.Gymnasium2SafetyGymnasium`` without the
+    dependency.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> import vbpsmc_gym
+        >>> from vbpsmc_gym.wrappers import Gymnasium2SafetyGymnasium
+        >>> env = Gymnasium2SafetyGymnasium(gym.make("VBPSMCArm-v0"))
+        >>> obs, info = env.reset(seed=0)
+        >>> obs, reward, cost, terminated, truncated, info = env.step(env.action_space.sample())
+        >>> cost == info["cost"]
+        True
+    """
+
+    def __init__(self, env: gym.Env[ObsType, ActType]) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.Wrapper.__init__(self, env)
+
+    def step(  # type: ignore[override]
+        self, action: ActType
+    ) -> tuple[ObsType, SupportsFloat, float, bool, bool, dict[str, Any]]:
+        """Step and return the 6-tuple with the cost third."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, float(info["cost"]), terminated, truncated, info
+
+
+class SafetyGymnasium2Gymnasium(
+    gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs
+):
+    """Back to Gymnasium's 5-tuple from a Safety-Gymnasium-style env; the cost goes to info.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> import vbpsmc_gym
+        >>> from vbpsmc_gym.wrappers import Gymnasium2SafetyGymnasium, SafetyGymnasium2Gymnasium
+        >>> env = SafetyGymnasium2Gymnasium(Gymnasium2SafetyGymnasium(gym.make("VBPSMCArm-v0")))
+        >>> obs, info = env.reset(seed=0)
+        >>> len(env.step(env.action_space.sample()))
+        5
+    """
+
+    def __init__(self, env: gym.Env[ObsType, ActType]) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.Wrapper.__init__(self, env)
+
+    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the 6-tuple env and move the cost into ``info["cost"]``."""
+        obs, reward, cost, terminated, truncated, info = self.env.step(action)  # type: ignore[misc]
+        return obs, reward, terminated, truncated, {**info, "cost": float(cost)}

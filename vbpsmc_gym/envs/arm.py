@@ -263,6 +263,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._obstacle_mocap = m.body_mocapid[obstacle]
         self._obstacle_home = m.body_pos[obstacle].copy()
         self._obstacle_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "obstacle")
+        # Contacts are only possible with a geom whose contype is set: in planar_arm.xml only
+        # the obstacle. Then, while it is parked out of reach, the loop skips the check.
+        others = np.delete(m.geom_contype, self._obstacle_geom)
+        self._contacts_elsewhere = bool(np.any(others != 0))
+        self.obstacle_placed = False
         self._home_key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
         # Longest lever arm of each joint about the end effector, for the joint-space defaults:
         # shoulder-to-tip distance at the most stretched elbow angle, and the forearm length.
@@ -580,6 +585,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             noise = self._no_noise
         noisy = self.sensor_noise > 0
         contact_max = 0.0
+        check_contacts = self.obstacle_placed or self._contacts_elsewhere
         substep, step1, step2 = kern.substep, mujoco.mj_step1, mujoco.mj_step2
         # The substep loop: the servo runs at every physics tick on the state that mj_step1
         # has just computed (positions, velocities, contacts at time k), then mj_step2 applies
@@ -591,7 +597,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                 idx, fcfg, stats, jacp, rec_buf, i if record else -1, noise, i if noisy else -1,
             )
             # fmt: on
-            if d.ncon:
+            if check_contacts and d.ncon:
                 n_contact += 1
                 force = self._contact_force()
                 contact_max = max(contact_max, force)
