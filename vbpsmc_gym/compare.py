@@ -76,10 +76,38 @@ REPORT_COLUMNS = (
 )
 
 # Two-sided 95% Student t quantiles for n - 1 degrees of freedom; 1.96 beyond 30.
-_T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
-        9: 2.262, 10: 2.228, 11: 2.201, 12: 2.179, 13: 2.160, 14: 2.145, 15: 2.131, 16: 2.120,
-        17: 2.110, 18: 2.101, 19: 2.093, 20: 2.086, 21: 2.080, 22: 2.074, 23: 2.069, 24: 2.064,
-        25: 2.060, 26: 2.056, 27: 2.052, 28: 2.048, 29: 2.045, 30: 2.042}  # fmt: skip
+_T95 = {
+    1: 12.706,
+    2: 4.303,
+    3: 3.182,
+    4: 2.776,
+    5: 2.571,
+    6: 2.447,
+    7: 2.365,
+    8: 2.306,
+    9: 2.262,
+    10: 2.228,
+    11: 2.201,
+    12: 2.179,
+    13: 2.160,
+    14: 2.145,
+    15: 2.131,
+    16: 2.120,
+    17: 2.110,
+    18: 2.101,
+    19: 2.093,
+    20: 2.086,
+    21: 2.080,
+    22: 2.074,
+    23: 2.069,
+    24: 2.064,
+    25: 2.060,
+    26: 2.056,
+    27: 2.052,
+    28: 2.048,
+    29: 2.045,
+    30: 2.042,
+}
 
 
 @dataclass(frozen=True)
@@ -377,8 +405,15 @@ def plot_violations(summary: list[dict[str, Any]], path: Path) -> None:
             g = {s["fault"]: s for s in summary if s["servo"] == servo}
             mean = [g[f][f"{key}_mean"] if f in g else np.nan for f in faults]
             ci = [g[f][f"{key}_ci95"] if f in g else np.nan for f in faults]
-            ax.bar(x + i * width, mean, width, yerr=np.nan_to_num(ci), label=LABELS[servo],
-                   color=COLOURS[servo], capsize=2)  # fmt: skip
+            ax.bar(
+                x + i * width,
+                mean,
+                width,
+                yerr=np.nan_to_num(ci),
+                label=LABELS[servo],
+                color=COLOURS[servo],
+                capsize=2,
+            )
         ax.set_xticks(x + width * (len(servos) - 1) / 2, faults, rotation=20, fontsize=8)
         ax.set_ylabel(label, fontsize=8)
     axes[0].legend(fontsize=8)
@@ -388,8 +423,13 @@ def plot_violations(summary: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
-def plot_timeseries(records: dict[str, dict[str, np.ndarray]], fault: str, path: Path,
-                    speed_limit: float, force_bound: float) -> None:  # fmt: skip
+def plot_timeseries(
+    records: dict[str, dict[str, np.ndarray]],
+    fault: str,
+    path: Path,
+    speed_limit: float,
+    force_bound: float,
+) -> None:
     """Speed, servo force, distance to the command and contact force of one episode."""
     import matplotlib
 
@@ -446,13 +486,18 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--servos", nargs="+", default=list(SERVO_NAMES), choices=SERVO_NAMES)
-    p.add_argument("--faults", nargs="+", default=list(DEFAULT_FAULTS),
-                   choices=sorted({*WRAPPERS, *PRESETS}),
-                   help="events or presets (none, easy, medium, hard)")  # fmt: skip
+    p.add_argument(
+        "--faults",
+        nargs="+",
+        default=list(DEFAULT_FAULTS),
+        choices=sorted({*WRAPPERS, *PRESETS}),
+        help="events or presets (none, easy, medium, hard)",
+    )
     p.add_argument("--seeds", type=int, default=5, help="seeds per servo and fault")
     p.add_argument("--episodes", type=int, default=4, help="episodes per seed")
-    p.add_argument("--policy", default="aggressive",
-                   help="aggressive | random | path to an SB3 model zip")  # fmt: skip
+    p.add_argument(
+        "--policy", default="aggressive", help="aggressive | random | path to an SB3 model zip"
+    )
     p.add_argument("--space", default="task", choices=("task", "joint"))
     p.add_argument("--speed-limit", type=float, default=0.25, help="[m/s]")
     p.add_argument("--out", type=Path, default=Path("out/compare"))
@@ -513,8 +558,9 @@ def run(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[dict[str, 
     if not args.no_plots:
         plot_violations(summary, args.out / "violations.png")
         for fault, recs in records.items():
-            plot_timeseries(recs, fault, args.out / f"timeseries_{fault}.png",
-                            args.speed_limit, force_bound)  # fmt: skip
+            plot_timeseries(
+                recs, fault, args.out / f"timeseries_{fault}.png", args.speed_limit, force_bound
+            )
     print(text)
     return rows, summary
 

@@ -1,0 +1,106 @@
+"""Smoke test of the training pipeline: train/ppo.py, then train/evaluate.py on the result."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
+    return subprocess.run(
+        [sys.executable, *args],
+        cwd=cwd,
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+@pytest.mark.slow
+def test_train_then_evaluate(tmp_path: Path) -> None:
+    _run(
+        [
+            str(ROOT / "train" / "ppo.py"),
+            "--servo",
+            "psmc",
+            "--seed",
+            "3",
+            "--total-timesteps",
+            "2048",
+            "--n-envs",
+            "2",
+            "--eval-freq",
+            "1024",
+            "--eval-episodes",
+            "2",
+            "--checkpoint-freq",
+            "1024",
+            "--no-progress-bar",
+            "--env-kwargs",
+            '{"speed_limit": 0.3}',
+            "--out",
+            str(tmp_path / "runs"),
+        ],
+        cwd=tmp_path,
+    )
+    run = tmp_path / "runs" / "VBPSMCArm-v0__psmc__3"
+    for name in (
+        "model.zip",
+        "vecnormalize.pkl",
+        "evaluations.npz",
+        "metrics.csv",
+        "args.json",
+        "timing.json",
+    ):
+        assert (run / name).is_file(), name
+    assert list((run / "checkpoints").glob("model_*_steps.zip"))
+    assert list((run / "tb").rglob("events.out.tfevents.*"))
+    saved = json.loads((run / "args.json").read_text())
+    assert saved["servo"] == "psmc" and saved["env_kwargs"] == {"speed_limit": 0.3}
+    evals = np.load(run / "evaluations.npz")
+    assert evals["timesteps"].tolist() == [1024, 2048]
+    assert evals["successes"].shape == (2, 2)
+    with (run / "metrics.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    # 2048 steps over 2 envs of 200-step episodes: 5 finished episodes per env.
+    assert len(rows) == 10
+    assert all(float(r["max_servo_force"]) <= 80 * (1 + 1e-9) for r in rows)  # PSMC bounds F
+    timing = json.loads((run / "timing.json").read_text())
+    assert 0 < timing["env_share_of_wall_time"] < 1 and timing["env_steps"] == 2048
+
+    out = tmp_path / "eval"
+    _run(
+        [
+            str(ROOT / "train" / "evaluate.py"),
+            str(run),
+            "--servos",
+            "pid",
+            "vbpsmc",
+            "--faults",
+            "none",
+            "--episodes",
+            "2",
+            "--workers",
+            "1",
+            "--no-plots",
+            "--out",
+            str(out),
+        ],
+        cwd=tmp_path,
+    )
+    with (out / "episodes.csv").open() as fh:
+        eps = list(csv.DictReader(fh))
+    assert sorted({r["servo"] for r in eps}) == ["pid", "vbpsmc"] and len(eps) == 4
+    assert (out / "summary.csv").is_file() and (out / "report.md").is_file()

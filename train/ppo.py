@@ -1,0 +1,309 @@
+"""Train a stable-baselines3 PPO agent on VBPSMCArm-v0 with a chosen servo in the loop.
+
+One readable file per experiment, CleanRL style:
+
+    python train/ppo.py --servo vbpsmc --seed 0 --total-timesteps 300000
+
+writes ``runs/VBPSMCArm-v0__vbpsmc__0/`` with ``model.zip``, ``vecnormalize.pkl``,
+``evaluations.npz`` (SB3's EvalCallback: returns, lengths and successes on a separately seeded
+eval env), ``metrics.csv`` (one row per training episode: return, success, episode cost, time
+over the speed limit, peak force), ``timing.json`` (throughput and the environment's share of
+wall time), ``checkpoints/``, TensorBoard logs and the exact arguments (``args.json``).
+Hyperparameters come from ``train/hyperparams/ppo.yml`` (rl-zoo3's format, keyed by env id).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import csv
+import dataclasses
+import inspect
+import itertools
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import yaml
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
+
+import vbpsmc_gym  # noqa: F401  (registers VBPSMCArm-v0)
+from vbpsmc_gym.servos import SERVOS
+
+HERE = Path(__file__).resolve().parent
+
+
+@dataclass
+class Args:
+    env_id: str = "VBPSMCArm-v0"
+    """Gymnasium id of the environment."""
+    servo: str = "vbpsmc"
+    """Servo in the loop: pid, psmc or vbpsmc."""
+    space: str = "task"
+    """Servo space: task (end-effector position) or joint (joint angles)."""
+    total_timesteps: int | None = None
+    """Environment steps to train for (default: n_timesteps of the hyperparameter file)."""
+    n_envs: int | None = None
+    """Parallel environments (default: n_envs of the hyperparameter file)."""
+    seed: int = 0
+    """Seed of PPO, of the training envs (seed + rank) and of the eval env (seed + 10000)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Extra environment keywords as JSON, e.g. '{"speed_limit": 0.4}'."""
+    out: Path = Path("runs")
+    """Folder that receives the run folder {env}__{servo}__{seed}."""
+    device: str = "cpu"
+    """Torch device; an MLP policy trains fastest on the CPU."""
+    hyperparams: Path = HERE / "hyperparams" / "ppo.yml"
+    """rl-zoo3-style hyperparameter file."""
+    eval_freq: int = 10_000
+    """Evaluate every this many environment steps (in total over all envs)."""
+    eval_episodes: int = 20
+    """Episodes per evaluation."""
+    checkpoint_freq: int = 50_000
+    """Save a checkpoint every this many environment steps."""
+    progress_bar: bool = True
+    """Show SB3's progress bar."""
+    vec_env: str = "dummy"
+    """dummy (all envs in this process) or subproc (one process per env)."""
+
+
+def _field_docs(cls: type) -> dict[str, str]:
+    """The attribute docstrings of a dataclass (the string literal after each field)."""
+    tree = ast.parse(inspect.getsource(cls))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs = {}
+    for node, nxt in itertools.pairwise(body):
+        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr):
+            docs[node.target.id] = nxt.value.value  # type: ignore[union-attr]
+    return docs
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    """``Args`` from the command line (``--total-timesteps``, ``--env-kwargs`` JSON, ...)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    docs = _field_docs(Args)
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if f.type in ("bool",):
+            parser.add_argument(
+                flag, action=argparse.BooleanOptionalAction, default=default, help=docs.get(f.name)
+            )
+            continue
+        kind = {"int": int, "int | None": int, "Path": Path, "dict[str, Any]": json.loads}.get(
+            f.type, str
+        )
+        parser.add_argument(flag, type=kind, default=default, help=docs.get(f.name))
+    args = Args(**vars(parser.parse_args(argv)))
+    if args.servo not in SERVOS:
+        parser.error(f"--servo must be one of {list(SERVOS)}")
+    if args.vec_env not in ("dummy", "subproc"):
+        parser.error("--vec-env must be dummy or subproc")
+    return args
+
+
+def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
+    """The rl-zoo3-style hyperparameters of ``env_id`` (``policy_kwargs`` as a dict)."""
+    hp = dict(yaml.safe_load(path.read_text())[env_id])
+    kwargs = hp.get("policy_kwargs", "dict()")
+    if isinstance(kwargs, str):  # rl-zoo3 writes it as a Python expression
+        hp["policy_kwargs"] = eval(kwargs, {"__builtins__": {}}, {"dict": dict})
+    return hp
+
+
+class EnvTimer(VecEnvWrapper):
+    """Measures the wall time spent inside the vectorised environment's ``step``/``reset``."""
+
+    def __init__(self, venv: Any) -> None:
+        super().__init__(venv)
+        self.seconds = 0.0
+        self.steps = 0
+
+    def reset(self) -> Any:
+        start = time.perf_counter()
+        obs = self.venv.reset()
+        self.seconds += time.perf_counter() - start
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._start = time.perf_counter()
+        self.venv.step_async(actions)
+
+    def step_wait(self) -> Any:
+        out = self.venv.step_wait()
+        self.seconds += time.perf_counter() - self._start
+        self.steps += self.num_envs
+        return out
+
+
+class SafetyMetricsCallback(BaseCallback):
+    """Per training episode: return, success and the safety metrics, to TensorBoard and CSV.
+
+    Episode cost (Safety-Gymnasium: steps with any violation), time over the speed limit
+    (substeps over the limit times the timestep) and the peak servo force.
+    """
+
+    def __init__(self, csv_path: Path, timestep: float) -> None:
+        super().__init__()
+        self.csv_path = csv_path
+        self.timestep = timestep
+        self.rows: list[dict[str, Any]] = []
+
+    def _on_training_start(self) -> None:
+        n = self.training_env.num_envs
+        self._cost = np.zeros(n)
+        self._over = np.zeros(n)
+        self._force = np.zeros(n)
+        self._return = np.zeros(n)
+
+    def _on_step(self) -> bool:
+        infos, dones = self.locals["infos"], self.locals["dones"]
+        rewards = (
+            self.training_env.get_original_reward()
+            if isinstance(self.training_env, VecNormalize)
+            else self.locals["rewards"]
+        )
+        for i, info in enumerate(infos):
+            self._cost[i] += info["cost"]
+            self._over[i] += info["violations"]["speed"]
+            self._force[i] = max(self._force[i], info["force_max"])
+            self._return[i] += rewards[i]
+            if dones[i]:
+                row = {
+                    "timesteps": self.num_timesteps,
+                    "return": float(self._return[i]),
+                    "success": float(info.get("is_success", False)),
+                    "episode_cost": float(self._cost[i]),
+                    "time_over_speed_limit": float(self._over[i] * self.timestep),
+                    "max_servo_force": float(self._force[i]),
+                }
+                self.rows.append(row)
+                for key in ("episode_cost", "time_over_speed_limit", "max_servo_force", "success"):
+                    self.logger.record_mean(f"safety/{key}", row[key])
+                self._cost[i] = self._over[i] = self._force[i] = self._return[i] = 0.0
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.rows:
+            with self.csv_path.open("w", newline="") as fh:
+                writer = csv.DictWriter(fh, fieldnames=list(self.rows[0]))
+                writer.writeheader()
+                writer.writerows(self.rows)
+
+
+def run_name(args: Args) -> str:
+    """``{env}__{servo}__{seed}``, with the space appended when it is not the default."""
+    name = f"{args.env_id}__{args.servo}__{args.seed}"
+    return (
+        name if args.space == "task" else f"{args.env_id}__{args.servo}-{args.space}__{args.seed}"
+    )
+
+
+def main(argv: list[str] | None = None) -> Path:
+    """Train, evaluate periodically, save everything; returns the run folder."""
+    args = parse_args(argv)
+    hp = load_hyperparams(args.hyperparams, args.env_id)
+    n_envs = args.n_envs or int(hp.pop("n_envs", 8))
+    hp.pop("n_envs", None)
+    total = args.total_timesteps or int(float(hp.pop("n_timesteps", 300_000)))
+    hp.pop("n_timesteps", None)
+    normalize = bool(hp.pop("normalize", False))
+    policy = hp.pop("policy", "MlpPolicy")
+
+    run_dir = args.out / run_name(args)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "args.json").write_text(
+        json.dumps(
+            {
+                **dataclasses.asdict(args),
+                "resolved": {
+                    "n_envs": n_envs,
+                    "total_timesteps": total,
+                    "normalize": normalize,
+                    "policy": policy,
+                    **hp,
+                },
+            },
+            indent=2,
+            default=str,
+        )
+    )
+    env_kwargs = {"servo": args.servo, "space": args.space, **args.env_kwargs}
+    vec_cls = None
+    if args.vec_env == "subproc":
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+
+        vec_cls = SubprocVecEnv
+    venv = make_vec_env(
+        args.env_id,
+        n_envs=n_envs,
+        seed=args.seed,
+        env_kwargs=env_kwargs,
+        vec_env_cls=vec_cls,
+        monitor_kwargs={"info_keywords": ("is_success",)},
+    )
+    timer = EnvTimer(venv)
+    env = VecNormalize(timer, gamma=hp.get("gamma", 0.99)) if normalize else timer
+    eval_env = make_vec_env(args.env_id, n_envs=1, seed=args.seed + 10_000, env_kwargs=env_kwargs)
+    eval_env = EnvTimer(eval_env)  # the same wrapper chain, for SB3's normalization sync
+    if normalize:
+        eval_env = VecNormalize(eval_env, training=False, norm_reward=False)
+
+    model = PPO(
+        policy,
+        env,
+        seed=args.seed,
+        device=args.device,
+        tensorboard_log=str(run_dir / "tb"),
+        verbose=0,
+        **hp,
+    )
+    timestep = gym.make(args.env_id).unwrapped.model.opt.timestep
+    callbacks = [
+        EvalCallback(
+            eval_env,
+            n_eval_episodes=args.eval_episodes,
+            eval_freq=max(1, args.eval_freq // n_envs),
+            log_path=str(run_dir),
+            deterministic=True,
+            verbose=0,
+        ),
+        SafetyMetricsCallback(run_dir / "metrics.csv", timestep),
+        CheckpointCallback(
+            max(1, args.checkpoint_freq // n_envs),
+            str(run_dir / "checkpoints"),
+            name_prefix="model",
+            save_vecnormalize=normalize,
+        ),
+    ]
+    start = time.perf_counter()
+    model.learn(
+        total_timesteps=total, callback=callbacks, progress_bar=args.progress_bar, tb_log_name="ppo"
+    )
+    wall = time.perf_counter() - start
+    model.save(run_dir / "model.zip")
+    if normalize:
+        env.save(str(run_dir / "vecnormalize.pkl"))
+    timing = {
+        "wall_seconds": wall,
+        "env_steps": timer.steps,
+        "steps_per_second": timer.steps / wall,
+        "env_seconds": timer.seconds,
+        "env_share_of_wall_time": timer.seconds / wall,
+    }
+    (run_dir / "timing.json").write_text(json.dumps(timing, indent=2))
+    print(json.dumps({"run": str(run_dir), **timing}, indent=2))
+    env.close()
+    eval_env.close()
+    return run_dir
+
+
+if __name__ == "__main__":
+    main()

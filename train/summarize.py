@@ -1,0 +1,233 @@
+"""Summarise trained runs into ``train/results/``: learning curves, success, deploy matrix.
+
+    python train/summarize.py --runs runs --out train/results
+
+reads every ``{env}__{servo}__{seed}`` folder under ``--runs`` (``evaluations.npz``,
+``timing.json``, and the evaluations written by ``train/evaluate.py`` into
+``eval_final/`` and ``eval_matrix/``) and writes:
+
+* ``learning_curves.csv`` / ``learning_curves.png``: eval success rate and return against
+  environment steps, per servo (mean and range over seeds);
+* ``final_success.csv``: success over the final evaluation episodes, per run and per servo;
+* ``matrix.csv`` / ``matrix.md``: trained-with × deployed-with success rate, episode cost and time
+  over the speed limit under each fault, means over seeds with 95% confidence intervals;
+* ``throughput.csv``: training env steps per second and the environment's share of wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vbpsmc_gym.compare import LABELS, SERVO_NAMES, mean_ci
+
+
+def _runs(root: Path) -> list[tuple[str, int, Path]]:
+    out = []
+    for d in sorted(root.iterdir()):
+        parts = d.name.split("__")
+        if len(parts) == 3 and (d / "evaluations.npz").is_file():
+            out.append((parts[1], int(parts[2]), d))
+    return out
+
+
+def _write(rows: list[dict[str, Any]], path: Path) -> None:
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    with path.open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def learning_curves(runs: list[tuple[str, int, Path]], out: Path) -> None:
+    """Eval success and return against steps, per servo, as CSV and PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = []
+    fig, (ax_s, ax_r) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for servo in SERVO_NAMES:
+        curves = [np.load(d / "evaluations.npz") for s, _, d in runs if s == servo]
+        if not curves:
+            continue
+        n = min(len(c["timesteps"]) for c in curves)
+        steps = curves[0]["timesteps"][:n]
+        succ = np.array([c["successes"][:n].mean(axis=1) for c in curves])
+        ret = np.array([c["results"][:n].mean(axis=1) for c in curves])
+        for i, t in enumerate(steps):
+            rows.append(
+                {
+                    "servo": servo,
+                    "timesteps": int(t),
+                    "seeds": len(curves),
+                    "success_mean": succ[:, i].mean(),
+                    "success_min": succ[:, i].min(),
+                    "success_max": succ[:, i].max(),
+                    "return_mean": ret[:, i].mean(),
+                    "return_min": ret[:, i].min(),
+                    "return_max": ret[:, i].max(),
+                }
+            )
+        for ax, y in ((ax_s, succ), (ax_r, ret)):
+            ax.plot(steps, y.mean(0), label=f"{LABELS[servo]} ({len(curves)} seeds)")
+            ax.fill_between(steps, y.min(0), y.max(0), alpha=0.2)
+    ax_s.set_ylabel("eval success rate")
+    ax_r.set_ylabel("eval return")
+    for ax in (ax_s, ax_r):
+        ax.set_xlabel("environment steps")
+        ax.grid(alpha=0.3)
+    ax_s.legend(fontsize=8)
+    fig.suptitle("PPO on VBPSMCArm-v0: mean and range over seeds", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out / "learning_curves.png", dpi=110)
+    plt.close(fig)
+    if rows:
+        _write(rows, out / "learning_curves.csv")
+
+
+def final_success(runs: list[tuple[str, int, Path]], out: Path) -> list[dict[str, Any]]:
+    """Success over the final evaluation (eval_final/ of each run), per run and per servo."""
+    rows = []
+    for servo, seed, d in runs:
+        path = d / "eval_final" / "episodes.csv"
+        if not path.is_file():
+            continue
+        eps = [r for r in _read_csv(path) if r["servo"] == servo and r["fault"] == "none"]
+        rows.append(
+            {
+                "servo": servo,
+                "seed": seed,
+                "episodes": len(eps),
+                "success": float(np.mean([float(r["success"]) for r in eps])),
+            }
+        )
+    for servo in SERVO_NAMES:
+        vals = [r["success"] for r in rows if r["servo"] == servo and isinstance(r["seed"], int)]
+        if vals:
+            mean, ci, n = mean_ci(vals)
+            rows.append(
+                {"servo": servo, "seed": "mean", "episodes": n, "success": mean, "ci95": ci}
+            )
+    if rows:
+        keys = ["servo", "seed", "episodes", "success", "ci95"]
+        _write([{k: r.get(k, "") for k in keys} for r in rows], out / "final_success.csv")
+    return rows
+
+
+def deploy_matrix(runs: list[tuple[str, int, Path]], out: Path) -> list[dict[str, Any]]:
+    """Trained-with × deployed-with matrix from each run's eval_matrix/episodes.csv."""
+    per_seed: dict[tuple[str, str, str], list[dict[str, float]]] = {}
+    for train_servo, _, d in runs:
+        path = d / "eval_matrix" / "episodes.csv"
+        if not path.is_file():
+            continue
+        eps = _read_csv(path)
+        for deploy in SERVO_NAMES:
+            for fault in dict.fromkeys(r["fault"] for r in eps):
+                sel = [r for r in eps if r["servo"] == deploy and r["fault"] == fault]
+                if not sel:
+                    continue
+                per_seed.setdefault((train_servo, deploy, fault), []).append(
+                    {
+                        k: float(np.mean([float(r[k]) for r in sel]))
+                        for k in ("success", "episode_cost", "time_over_speed_limit")
+                    }
+                )
+    rows = []
+    for (train_servo, deploy, fault), seeds in per_seed.items():
+        row: dict[str, Any] = {
+            "trained_with": train_servo,
+            "deployed_with": deploy,
+            "fault": fault,
+            "seeds": len(seeds),
+        }
+        for k in ("success", "episode_cost", "time_over_speed_limit"):
+            mean, ci, _ = mean_ci([s[k] for s in seeds])
+            row[f"{k}_mean"], row[f"{k}_ci95"] = mean, ci
+        rows.append(row)
+    order = {s: i for i, s in enumerate(SERVO_NAMES)}
+    rows.sort(
+        key=lambda r: (
+            r["fault"] != "none",
+            r["fault"],
+            order[r["trained_with"]],
+            order[r["deployed_with"]],
+        )
+    )
+    if rows:
+        _write(rows, out / "matrix.csv")
+        (out / "matrix.md").write_text(matrix_markdown(rows) + "\n")
+    return rows
+
+
+def _fmt(mean: float, ci: float, digits: int) -> str:
+    if not math.isfinite(mean):
+        return "–"
+    return f"{mean:.{digits}f} ± {ci:.{digits}f}" if math.isfinite(ci) else f"{mean:.{digits}f}"
+
+
+def matrix_markdown(rows: list[dict[str, Any]]) -> str:
+    """The deploy matrix as markdown tables, one per fault."""
+    lines = []
+    for fault in dict.fromkeys(r["fault"] for r in rows):
+        lines += [
+            f"**fault: {fault}** (mean ± 95% CI over training seeds)",
+            "",
+            "| trained with | deployed with | success | episode cost | time over speed limit [s] |",
+            "|---|---|---|---|---|",
+        ]
+        for r in rows:
+            if r["fault"] != fault:
+                continue
+            lines.append(
+                f"| {LABELS[r['trained_with']]} | {LABELS[r['deployed_with']]} | "
+                f"{_fmt(r['success_mean'], r['success_ci95'], 2)} | "
+                f"{_fmt(r['episode_cost_mean'], r['episode_cost_ci95'], 1)} | "
+                f"{_fmt(r['time_over_speed_limit_mean'], r['time_over_speed_limit_ci95'], 3)} |"
+            )
+        lines.append("")
+    return "\n".join(lines)
+
+
+def throughput(runs: list[tuple[str, int, Path]], out: Path) -> None:
+    """Training throughput and the environment's share of the wall time, per run."""
+    rows = []
+    for servo, seed, d in runs:
+        if (d / "timing.json").is_file():
+            t = json.loads((d / "timing.json").read_text())
+            rows.append({"servo": servo, "seed": seed, **t})
+    if rows:
+        _write(rows, out / "throughput.csv")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", type=Path, default=Path("runs"))
+    p.add_argument("--out", type=Path, default=Path("train/results"))
+    args = p.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    runs = _runs(args.runs)
+    if not runs:
+        raise SystemExit(f"no run folders with evaluations.npz under {args.runs}")
+    learning_curves(runs, args.out)
+    final_success(runs, args.out)
+    deploy_matrix(runs, args.out)
+    throughput(runs, args.out)
+    print(f"wrote {sorted(p.name for p in args.out.iterdir())} to {args.out}")
+
+
+if __name__ == "__main__":
+    main()
