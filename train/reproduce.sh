@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Reproduce train/results/: 3 servos x 3 seeds of PPO (300k steps each, two runs at a time on
+# 2 cores), final evaluation (100 episodes with the training servo), the train-with x
+# deploy-with matrix (20 episodes per cell and seed, faults none and medium), and the summary.
+# About 25 minutes on a 2-core machine. Usage: bash train/reproduce.sh [RUNS_DIR]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PY:-.venv/bin/python}
+RUNS=${1:-runs}
+export OMP_NUM_THREADS=1 MUJOCO_GL=egl
+jobs=()
+for servo in pid psmc vbpsmc; do
+  for seed in 0 1 2; do
+    jobs+=("$servo $seed")
+  done
+done
+printf '%s\n' "${jobs[@]}" | xargs -P 2 -L 1 sh -c \
+  "$PY train/ppo.py --servo \$0 --seed \$1 --out $RUNS --no-progress-bar > /dev/null"
+for run in "$RUNS"/VBPSMCArm-v0__*__*; do
+  servo=$(basename "$run" | awk -F'__' '{print $2}')
+  $PY train/evaluate.py "$run" --servos "$servo" --faults none --episodes 100 --workers 2 \
+    --no-plots --out "$run/eval_final" > /dev/null
+  $PY train/evaluate.py "$run" --servos pid psmc vbpsmc --faults none medium --episodes 20 \
+    --workers 2 --no-plots --out "$run/eval_matrix" > /dev/null
+done
+$PY train/summarize.py --runs "$RUNS" --out train/results
