@@ -97,6 +97,15 @@
     <motor name="elbow" joint="elbow" class="elbow"/>
   </actuator>
 
+  <sensor>
+    <!--
+      Contacts with the obstacle, computed by MuJoCo after the constraint solve of each step:
+      "found" is the number of contacts, "force" the net contact force in the world frame
+      (reduce="netforce"), so that a link wedged against two faces is not counted twice.
+    -->
+    <contact name="obstacle_contact" geom1="obstacle" data="found force" reduce="netforce" num="1"/>
+  </sensor>
+
   <keyframe>
     <!-- End effector at the workspace centre (0, 0.375) m, elbow at 1.7913 rad. -->
     <key name="home" qpos="0.675132 1.791330" mpos="0 0.375 0.1 0 0 -1"/>

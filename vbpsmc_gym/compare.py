@@ -34,6 +34,8 @@ import numpy as np
 SERVO_NAMES = ("pid", "psmc", "vbpsmc")
 DEFAULT_FAULTS = ("none", "command_spike", "power_loss", "contact")
 POLICIES = ("aggressive", "random")
+#: Events with a time window (the others last the whole episode).
+WINDOW_EVENTS = ("command_spike", "power_loss")
 LABELS = {"pid": "PID", "psmc": "PSMC", "vbpsmc": "VB-PSMC"}
 COLOURS = {"pid": "tab:red", "psmc": "tab:orange", "vbpsmc": "tab:blue"}
 
@@ -188,7 +190,8 @@ def run_episode(
         obs, reward, terminated, truncated, info = env.step(policy(obs))
         subs.append(info["substeps"])
         costs.append(info["cost"])
-        faults_active.append(any(info.get("faults", {}).values()))
+        flags = info.get("faults", {})
+        faults_active.append(any(flags.get(name, False) for name in WINDOW_EVENTS))
         total += float(reward)
         for k in violations:
             violations[k] += info["violations"][k]
@@ -198,10 +201,10 @@ def run_episode(
     rec["fault_active"] = np.repeat(np.asarray(faults_active, dtype=bool), base.n_substeps)
     # Overshoot and re-convergence count from the end of the last event window (spike,
     # outage), so that what happens without power or under a wrong command is not blamed on
-    # the recovery. Events active all episode long (noise, delay, contact) do not shift it.
+    # the recovery. Events that last all episode long (noise, delay, the wall) do not shift it.
     windows = [i for i, a in enumerate(faults_active) if a]
     after = None
-    if windows and len(windows) < len(faults_active):
+    if windows:
         after = float(rec["time"][0]) + (windows[-1] + 1) * base.dt
     row = metrics.summarize(rec, base.speed_limit, base.speed_tolerance, after=after)
     # Normal operation: the last second, if no event is active then.
@@ -452,9 +455,8 @@ def plot_timeseries(
     active = rec["fault_active"].astype(int)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], active, [0]])))
     for a, b in zip(edges[::2], edges[1::2], strict=True):
-        if b - a < len(active):  # an event that lasts all episode long is not shaded
-            for ax in axes:
-                ax.axvspan(rec["time"][a], rec["time"][b - 1], color="0.9", zorder=0)
+        for ax in axes:
+            ax.axvspan(rec["time"][a], rec["time"][b - 1], color="0.9", zorder=0)
     axes[0].axhline(speed_limit, color="k", ls="--", lw=0.7)
     axes[1].axhline(force_bound, color="k", ls="--", lw=0.7)
     axes[1].set_yscale("log")

@@ -211,7 +211,7 @@ class ContactObstacle(
     Args:
         env: A ``VBPSMCArm-v0`` env.
         fraction: Where along the start-goal segment the wall's centre stands (0-1).
-        min_distance: Minimum start-goal distance [m].
+        min_distance: Minimum start-goal distance [m], 0.1 to 0.25.
 
     Example:
         >>> import gymnasium as gym, vbpsmc_gym
@@ -231,8 +231,10 @@ class ContactObstacle(
         gym.Wrapper.__init__(self, env)
         if not 0.0 < fraction < 1.0:
             raise ValueError(f"fraction must be in (0, 1), got {fraction!r}")
-        if not 0.1 <= min_distance <= 0.4:
-            raise ValueError(f"min_distance must be in [0.1, 0.4] m, got {min_distance!r}")
+        # 0.25 m: from anywhere near the workspace centre (where episodes start) some goal of
+        # the 0.5 x 0.25 m goal region is that far.
+        if not 0.1 <= min_distance <= 0.25:
+            raise ValueError(f"min_distance must be in [0.1, 0.25] m, got {min_distance!r}")
         self.base = _base(env)
         self.fraction, self.min_distance = float(fraction), float(min_distance)
 
@@ -260,7 +262,9 @@ class ContactObstacle(
             raise RuntimeError("could not place the wall between the arm and a goal")
         base.set_goal(goal)
         obs = base.observation()  # the goal may have moved
-        info = {**info, "goal": base.goal, "obstacle": centre}
+        ee_now = base.data.site_xpos[base._site_id, :2]
+        info = {**info, "goal": base.goal, "obstacle": centre,
+                "distance": float(np.linalg.norm(ee_now - base.goal))}  # fmt: skip
         return obs, _mark(info, self.name, False)
 
     def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -389,9 +393,9 @@ PRESETS: dict[str, list[FaultSpec]] = {
         ("command_delay", {"steps": 1}),
     ],
     "hard": [
+        ("contact", {}),  # first: it may move the goal, which the spike then aims away from
         ("command_spike", {"duration": 0.6}),
         ("power_loss", {"duration": 0.6}),
-        ("contact", {}),
         ("sensor_noise", {"std": 1e-4}),
         ("command_delay", {"steps": 2}),
     ],
@@ -422,6 +426,9 @@ def fault_specs(faults: str | Sequence[str | FaultSpec]) -> list[FaultSpec]:
 def apply_faults(env: gym.Env, faults: str | Sequence[str | FaultSpec]) -> gym.Env:
     """Wrap ``env`` with a preset (``"none"``, ``"easy"``, ``"medium"``, ``"hard"``) or events.
 
+    ``contact`` is applied innermost, whatever its place in the list: it may move the goal at
+    reset, and the other events (the spike's target) must see the final goal.
+
     Example:
         >>> import gymnasium as gym, vbpsmc_gym
         >>> from vbpsmc_gym.faults import apply_faults
@@ -430,6 +437,8 @@ def apply_faults(env: gym.Env, faults: str | Sequence[str | FaultSpec]) -> gym.E
         >>> sorted(info["faults"])
         ['command_delay', 'command_spike', 'power_loss', 'sensor_noise']
     """
-    for name, kwargs in fault_specs(faults):
+    specs = fault_specs(faults)
+    specs.sort(key=lambda spec: spec[0] != "contact")  # stable: the others keep their order
+    for name, kwargs in specs:
         env = WRAPPERS[name](env, **kwargs)
     return env

@@ -1,8 +1,10 @@
-"""The compiled part of one physics tick of :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv`.
+"""The compiled 1 kHz loop of :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv`.
 
-One call measures ``p(k)``, runs the servo law, writes the actuator controls and updates the
-step's safety statistics, so that Python pays one dispatch per tick. The law itself is
-:func:`vbpsmc_gym.servos.kernels.tick`, the same code that ``Servo.step`` runs.
+:func:`substep` measures ``p(k)``, runs the servo law, writes the actuator controls and updates
+the step's safety statistics; :func:`run_substeps` runs a whole env step — ``substep``, then
+MuJoCo's ``mj_step2`` and ``mj_step1`` called through their C addresses, at every tick — in
+one compiled call. The law itself is :func:`vbpsmc_gym.servos.kernels.tick`, the same code
+that ``Servo.step`` runs.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from vbpsmc_gym.envs._mjcall import call_model_data
 from vbpsmc_gym.servos.kernels import tick
 
 # fcfg: float configuration: [speed threshold, power, force bounds (n), joint lows (nj),
@@ -17,9 +20,10 @@ from vbpsmc_gym.servos.kernels import tick
 SPEED_THR, POWER, FORCE_BOUND = 0, 1, 2
 # stats: per env step.
 SPEED_MAX, FORCE_MAX, FORCE_RATIO_MAX, N_SPEED, N_FORCE, N_LIMIT = range(6)
-N_STATS = 6
-# rec columns: ee_pos (2), ee_vel (2), command (n), proxy (n), force (n), torque (nj), and one
-# column the env fills: contact force.
+N_CONTACT, CONTACT_MAX, UNSTABLE, N_DONE = range(6, 10)
+N_STATS = 10
+# rec columns: ee_pos (2), ee_vel (2), command (n), proxy (n), force (n), torque (nj), contact
+# force (1).
 
 
 @njit(cache=True)
@@ -161,3 +165,60 @@ def substep(  # pragma: no cover - compiled
             rec[row, 4 + j] = cmd[j]
             rec[row, 4 + n + j] = p[j] + st[1, j] / prm[3, j]  # proxy, eq. (14e)
             rec[row, 4 + 2 * n + j] = f[j]
+
+
+@njit(cache=True)
+def after_step2(sensordata, sensor_adr, stats, rec, row):  # pragma: no cover - compiled
+    """Count the obstacle contact that ``mj_step2`` just resolved at this tick's state.
+
+    Reads MuJoCo's contact sensor (``found``, then the net force in the world frame).
+    """
+    found = sensordata[sensor_adr]
+    force = 0.0
+    if found > 0:
+        fx, fy, fz = (
+            sensordata[sensor_adr + 1],
+            sensordata[sensor_adr + 2],
+            sensordata[sensor_adr + 3],
+        )
+        force = np.sqrt(fx * fx + fy * fy + fz * fz)
+        stats[N_CONTACT] += 1.0
+        if force > stats[CONTACT_MAX]:
+            stats[CONTACT_MAX] = force
+    if row >= 0:
+        rec[row, rec.shape[1] - 1] = force
+
+
+@njit(cache=True)
+def diverged(warning_number, warning_ids, baseline):  # pragma: no cover - compiled
+    """Whether MuJoCo's divergence warnings rose above ``baseline`` (it then reset mjData)."""
+    total = 0
+    for w in warning_ids:
+        total += warning_number[w]
+    return total > baseline
+
+
+@njit(cache=True)
+def run_substeps(  # pragma: no cover - compiled
+    fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
+    xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
+    sensordata, sensor_adr, warning_number, warning_ids, warnings0,
+):  # fmt: skip
+    """One env step: ``n_sub`` times servo tick, ``mj_step2``, ``mj_step1``.
+
+    Stops early, with ``stats[UNSTABLE] = 1``, as soon as MuJoCo reports a diverged state;
+    ``stats[N_DONE]`` holds the number of ticks run.
+    """
+    for i in range(n_sub):
+        row = i if record else -1
+        substep(
+            law, axis, joint_space, prm, st, out, cmd, p, xpos, xanchor, xaxis, qpos, qvel,
+            ctrl, idx, fcfg, stats, jacp, rec, row, noise, i if noisy else -1,
+        )  # fmt: skip
+        call_model_data(fn_step2, m_ptr, d_ptr)
+        after_step2(sensordata, sensor_adr, stats, rec, row)
+        call_model_data(fn_step1, m_ptr, d_ptr)
+        stats[N_DONE] = i + 1
+        if diverged(warning_number, warning_ids, warnings0):
+            stats[UNSTABLE] = 1.0
+            return

@@ -12,6 +12,7 @@ from gymnasium import spaces
 
 from vbpsmc_gym.assets import model_path
 from vbpsmc_gym.envs import _kernels as kern
+from vbpsmc_gym.envs import _mjcall
 from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo
 
 SPACES = ("task", "joint")
@@ -205,6 +206,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         d = self.data
         self._views = (d.site_xpos, d.xanchor, d.xaxis, d.qpos, d.qvel, d.ctrl)
         self._warning_number = d.warning.number
+        self._warning_ids = np.array(_WARNINGS, dtype=np.int64)
+        self._sensordata = d.sensordata
+        # One compiled call per env step runs all the ticks (see _mjcall); the Python-level
+        # loop remains for a MuJoCo whose C library cannot be located.
+        self._fused = _mjcall.STEP1 != 0 and _mjcall.STEP2 != 0
         self._jacp = np.zeros((2, len(JOINTS)))
         self._obs = np.zeros(self.observation_space.shape)
         self._p = np.zeros(2)
@@ -219,7 +225,6 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._viewer: Any = None
         self._needs_reset = True
         self._no_noise = np.zeros((1, len(JOINTS)))
-        self._contact_buf = np.zeros(6)
         # Hooks for abnormal events (vbpsmc_gym.faults): both are reset by reset().
         self.power = 1.0  # fraction of the servo's torque the motors deliver
         self.sensor_noise = 0.0  # std of encoder noise on the measured joint angles [rad]
@@ -263,10 +268,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._obstacle_mocap = m.body_mocapid[obstacle]
         self._obstacle_home = m.body_pos[obstacle].copy()
         self._obstacle_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "obstacle")
-        # Contacts are only possible with a geom whose contype is set: in planar_arm.xml only
-        # the obstacle. Then, while it is parked out of reach, the loop skips the check.
-        others = np.delete(m.geom_contype, self._obstacle_geom)
-        self._contacts_elsewhere = bool(np.any(others != 0))
+        sensor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "obstacle_contact")
+        if sensor < 0 or m.sensor_type[sensor] != mujoco.mjtSensor.mjSENS_CONTACT:
+            raise ValueError("model needs the contact sensor 'obstacle_contact' (found force)")
+        self._sensor_adr = int(m.sensor_adr[sensor])
         self.obstacle_placed = False
         self._home_key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
         # Longest lever arm of each joint about the end effector, for the joint-space defaults:
@@ -413,24 +418,6 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             self.obstacle_placed = True
         mujoco.mj_forward(self.model, d)
 
-    def _contact_force(self) -> float:
-        """Magnitude [N] of the net force the arm exerts on the obstacle.
-
-        The vector sum over contacts (normal and friction parts, in world coordinates), so
-        that the internal squeeze of a link wedged between two faces, which cancels, is not
-        counted as load.
-        """
-        d, buf = self.data, self._contact_buf
-        net = np.zeros(3)
-        for i in range(d.ncon):
-            con = d.contact[i]
-            mujoco.mj_contactForce(self.model, d, i, buf)
-            # Contact frame rows: normal (from geom1 to geom2), then the tangents; the force
-            # acts on geom2 along +normal.
-            f = con.frame.reshape(3, 3).T @ buf[:3]
-            net += f if con.geom2 == self._obstacle_geom else -f
-        return float(np.linalg.norm(net))
-
     def inverse_kinematics(self, ee_pos: np.ndarray) -> np.ndarray:
         """Joint angles [rad] (elbow bent counter-clockwise) placing the end effector at ``ee_pos``.
 
@@ -570,45 +557,32 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         m, d, servo = self.model, self.data, self.servo
         stats, rec = self._stats, self._rec
         stats[:] = 0.0
-        n_contact = 0
         t0 = d.time
-        law, axis, joint = servo.law, servo.axis_norm, self.joint_space
-        prm, st, out = servo.params, servo.state[0], servo.out[0]
-        cmd, p, idx, fcfg, jacp = self._command, self._p, self._idx, self._fcfg, self._jacp
         xpos, xanchor, xaxis, qpos, qvel, ctrl = self._views
         record = self.record_substeps
-        rec_buf = rec if record else self._no_rec
-        fcfg[kern.POWER] = self.power
-        if self.sensor_noise > 0:
+        self._fcfg[kern.POWER] = self.power
+        noisy = self.sensor_noise > 0
+        if noisy:
             noise = self.np_random.normal(0.0, self.sensor_noise, (self.n_substeps, 2))
         else:
             noise = self._no_noise
-        noisy = self.sensor_noise > 0
-        contact_max = 0.0
-        check_contacts = self.obstacle_placed or self._contacts_elsewhere
-        substep, step1, step2 = kern.substep, mujoco.mj_step1, mujoco.mj_step2
-        # The substep loop: the servo runs at every physics tick on the state that mj_step1
-        # has just computed (positions, velocities, contacts at time k), then mj_step2 applies
-        # its torques and integrates to k + 1.
-        for i in range(self.n_substeps):
-            # fmt: off
-            substep(
-                law, axis, joint, prm, st, out, cmd, p, xpos, xanchor, xaxis, qpos, qvel, ctrl,
-                idx, fcfg, stats, jacp, rec_buf, i if record else -1, noise, i if noisy else -1,
-            )
-            # fmt: on
-            if check_contacts and d.ncon:
-                n_contact += 1
-                force = self._contact_force()
-                contact_max = max(contact_max, force)
-                if record:
-                    rec[i, -1] = force
-            elif record:
-                rec[i, -1] = 0.0
-            step2(m, d)
-            step1(m, d)
-
-        unstable = self._warning_count() > self._warnings0
+        # The substep loop, one compiled call: at every physics tick the servo runs on the state
+        # that mj_step1 has just computed (positions, velocities at time k), then mj_step2
+        # applies its torques, resolves contacts and integrates to k + 1, then mj_step1.
+        args = (
+            self.n_substeps, servo.law, servo.axis_norm, self.joint_space, servo.params,
+            servo.state[0], servo.out[0], self._command, self._p, xpos, xanchor, xaxis, qpos,
+            qvel, ctrl, self._idx, self._fcfg, stats, self._jacp, rec if record else self._no_rec,
+            record, noise, noisy, self._sensordata, self._sensor_adr, self._warning_number,
+            self._warning_ids, self._warnings0,
+        )  # fmt: skip
+        if self._fused:
+            kern.run_substeps(_mjcall.STEP1, _mjcall.STEP2, m._address, d._address, *args)
+        else:
+            self._run_substeps_python(*args)
+        unstable = bool(stats[kern.UNSTABLE])
+        n_contact = int(stats[kern.N_CONTACT])
+        contact_max = float(stats[kern.CONTACT_MAX])
         ee = xpos[self._site_id, :2].copy()
         dist = math.hypot(ee[0] - self._goal[0], ee[1] - self._goal[1])
         reward_dist = -self.dist_weight * dist
@@ -628,7 +602,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             "force_ratio_max": float(stats[kern.FORCE_RATIO_MAX]),
             "contact_force_max": contact_max,
             "command": self._command.copy(),
-            "proxy": st[2] + st[1] / prm[3],  # p(k) + ∇a(k)/T, eq. (14e)
+            "proxy": servo.state[0, 2] + servo.state[0, 1] / servo.params[3],  # (14e)
             "goal": self._goal.copy(),
             "distance": dist,
             "reward_dist": reward_dist,
@@ -648,22 +622,46 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             "is_success": dist < self.goal_tolerance,
         }
         if record:
-            n = 2
+            n, k = 2, int(stats[kern.N_DONE])  # k < n_substeps if the simulation diverged
             info["substeps"] = {
-                "time": t0 + m.opt.timestep * np.arange(self.n_substeps),
-                "ee_pos": rec[:, 0:2].copy(),
-                "ee_vel": rec[:, 2:4].copy(),
-                "command": rec[:, 4 : 4 + n].copy(),
-                "proxy": rec[:, 4 + n : 4 + 2 * n].copy(),
-                "force": rec[:, 4 + 2 * n : 4 + 3 * n].copy(),
-                "torque": rec[:, 4 + 3 * n : -1].copy(),
-                "contact_force": rec[:, -1].copy(),
+                "time": t0 + m.opt.timestep * np.arange(k),
+                "ee_pos": rec[:k, 0:2].copy(),
+                "ee_vel": rec[:k, 2:4].copy(),
+                "command": rec[:k, 4 : 4 + n].copy(),
+                "proxy": rec[:k, 4 + n : 4 + 2 * n].copy(),
+                "force": rec[:k, 4 + 2 * n : 4 + 3 * n].copy(),
+                "torque": rec[:k, 4 + 3 * n : -1].copy(),
+                "contact_force": rec[:k, -1].copy(),
             }
         if unstable:
             self._needs_reset = True
         if self.render_mode == "human":
             self.render()
         return self._get_obs(), reward, unstable, False, info
+
+    def _run_substeps_python(self, n_sub: int, *args: Any) -> None:
+        """The same loop as ``_kernels.run_substeps``, with MuJoCo called from Python.
+
+        Used where MuJoCo's C library cannot be located, and by the tests, which check that
+        both give bit-identical trajectories.
+        """
+        m, d = self.model, self.data
+        (law, axis, joint, prm, st, out, cmd, p, xpos, xanchor, xaxis, qpos, qvel, ctrl, idx,
+         fcfg, stats, jacp, rec, record, noise, noisy, sensordata, sensor_adr, warning_number,
+         warning_ids, warnings0) = args  # fmt: skip
+        for i in range(n_sub):
+            row = i if record else -1
+            kern.substep(
+                law, axis, joint, prm, st, out, cmd, p, xpos, xanchor, xaxis, qpos, qvel, ctrl,
+                idx, fcfg, stats, jacp, rec, row, noise, i if noisy else -1,
+            )  # fmt: skip
+            mujoco.mj_step2(m, d)
+            kern.after_step2(sensordata, sensor_adr, stats, rec, row)
+            mujoco.mj_step1(m, d)
+            stats[kern.N_DONE] = i + 1
+            if kern.diverged(warning_number, warning_ids, warnings0):
+                stats[kern.UNSTABLE] = 1.0
+                return
 
     # ---------------------------------------------------------------------------- render
     def render(self) -> np.ndarray | None:

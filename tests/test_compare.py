@@ -1,0 +1,436 @@
+"""Tests of the servo comparison (:mod:`vbpsmc_gym.compare`): outputs, pairing, statistics.
+
+Small runs (2 seeds, 1 episode, two faults) are checked against their documented outputs and
+against independent re-runs of single episodes through the env itself.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import csv
+import math
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import vbpsmc_gym  # noqa: F401  (registers the env)
+from vbpsmc_gym import compare, metrics
+from vbpsmc_gym.faults import CommandSpike, PowerLoss
+
+ENV_ID = "VBPSMCArm-v0"
+SERVOS = ("pid", "psmc", "vbpsmc")
+FAULTS = ("none", "power_loss")
+SEEDS = 2
+PNG = b"\x89PNG\r\n\x1a\n"
+EPISODE_COLUMNS = (
+    "servo",
+    "fault",
+    "seed",
+    "episode",
+    "max_ee_speed",
+    "time_over_speed_limit",
+    "max_servo_force",
+    "peak_contact_force",
+    "contact_impulse",
+    "overshoot_mm",
+    "episode_cost",
+    "success",
+    "return",
+)
+
+
+# ---------------------------------------------------------------------------------- helpers
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def args_for(out: Path, *extra: str, workers: int = 1) -> list[str]:
+    return [
+        "--seeds",
+        str(SEEDS),
+        "--episodes",
+        "1",
+        "--faults",
+        *FAULTS,
+        "--out",
+        str(out),
+        "--workers",
+        str(workers),
+        *extra,
+    ]
+
+
+def aggressive(env: gym.Env) -> np.ndarray:
+    base = env.unwrapped
+    return np.clip(base.action_for(base.goal), -1, 1).astype(np.float32)
+
+
+def manual_episode(env: gym.Env, seed: int, policy=None) -> dict[str, Any]:
+    """Run one episode through the env (aggressive policy by default), summing its infos."""
+    if policy is None:
+
+        def policy(_obs: np.ndarray) -> np.ndarray:
+            return aggressive(env)
+
+    obs, _ = env.reset(seed=seed)
+    out = {"ee_speed_max": 0.0, "force_max": 0.0, "contact_max": 0.0, "cost": 0.0}
+    out.update({"speed": 0, "force": 0, "contact": 0, "return": 0.0})
+    done = False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        out["ee_speed_max"] = max(out["ee_speed_max"], info["ee_speed_max"])
+        out["force_max"] = max(out["force_max"], info["force_max"])
+        out["contact_max"] = max(out["contact_max"], info["contact_force_max"])
+        out["cost"] += info["cost"]
+        out["return"] += float(reward)
+        for k in ("speed", "force", "contact"):
+            out[k] += info["violations"][k]
+        done = terminated or truncated
+    out["success"] = float(info["is_success"])
+    return out
+
+
+def windows(env: gym.Env) -> list[tuple[float, float]]:
+    out = []
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, (CommandSpike, PowerLoss)):
+            out.append(env.window)
+        env = env.env
+    return out
+
+
+@pytest.fixture(scope="module")
+def run1(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list, list]:
+    out = tmp_path_factory.mktemp("compare1")
+    rows, summary = compare.run(compare.parse_args(args_for(out)))
+    return out, rows, summary
+
+
+# ---------------------------------------------------------------------------------- outputs
+def test_episodes_csv_one_row_per_episode(run1: tuple) -> None:
+    out, rows, _ = run1
+    table = read_csv(out / "episodes.csv")
+    assert len(table) == len(SERVOS) * len(FAULTS) * SEEDS
+    assert set(EPISODE_COLUMNS) <= set(table[0])
+    assert set(compare.METRICS) <= set(table[0])
+    keys = {(r["servo"], r["fault"], r["seed"], r["episode"]) for r in table}
+    assert keys == {(s, f, str(i), "0") for s in SERVOS for f in FAULTS for i in range(SEEDS)}
+    for r in table:
+        for col in EPISODE_COLUMNS[4:]:
+            assert math.isfinite(float(r[col])), (col, r)
+        assert float(r["success"]) in (0.0, 1.0)
+        assert float(r["max_servo_force"]) > 0 and float(r["max_ee_speed"]) > 0
+    # The returned rows are what was written.
+    assert [r["servo"] for r in rows] == [r["servo"] for r in table]
+    for r, t in zip(rows, table, strict=True):
+        assert float(t["max_ee_speed"]) == r["max_ee_speed"]
+
+
+def test_summary_csv_one_row_per_servo_and_fault(run1: tuple) -> None:
+    out, _, summary = run1
+    table = read_csv(out / "summary.csv")
+    episodes = read_csv(out / "episodes.csv")
+    assert {(r["servo"], r["fault"]) for r in table} == {(s, f) for s in SERVOS for f in FAULTS}
+    assert len(table) == len(SERVOS) * len(FAULTS) == len(summary)
+    for m in compare.METRICS:
+        assert f"{m}_mean" in table[0] and f"{m}_ci95" in table[0]
+    for r in table:
+        assert int(r["episodes"]) == SEEDS
+        key = (r["servo"], r["fault"])
+        mine = [float(e["max_ee_speed"]) for e in episodes if (e["servo"], e["fault"]) == key]
+        assert float(r["max_ee_speed_mean"]) == pytest.approx(np.mean(mine), rel=1e-12)
+        # Student t with one degree of freedom for two episodes.
+        hw = 12.706 * np.std(mine, ddof=1) / math.sqrt(2)
+        assert float(r["max_ee_speed_ci95"]) == pytest.approx(hw, rel=1e-3, abs=1e-12)
+
+
+def test_report_has_a_table_and_a_paragraph_per_fault(run1: tuple) -> None:
+    out, _, _ = run1
+    text = (out / "report.md").read_text()
+    lines = text.splitlines()
+    head = [i for i, line in enumerate(lines) if line.startswith("| fault | servo |")]
+    assert len(head) == 1
+    i = head[0]
+    assert set(lines[i + 1].replace("|", "").replace("-", "")) <= {" ", ":"}
+    n_cols = lines[i].count("|")
+    body = lines[i + 2 : i + 2 + len(SERVOS) * len(FAULTS)]
+    assert all(line.startswith("|") and line.count("|") == n_cols for line in body)
+    assert {tuple(c.strip() for c in line.split("|")[1:3]) for line in body} == {
+        (f, compare.LABELS[s]) for s in SERVOS for f in FAULTS
+    }
+    for fault in FAULTS:
+        paragraphs = [line for line in lines if line.startswith(f"**{fault}.**")]
+        assert len(paragraphs) == 1
+        assert len(paragraphs[0]) > len(f"**{fault}.**") + 20
+
+
+def test_plots_are_valid_pngs(run1: tuple) -> None:
+    import matplotlib.image as mpimg
+
+    out, _, _ = run1
+    names = ["violations.png", *(f"timeseries_{f}.png" for f in FAULTS)]
+    for name in names:
+        path = out / name
+        assert path.read_bytes()[:8] == PNG, name
+        image = mpimg.imread(path)
+        assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100
+        assert image.std() > 0  # not a blank canvas
+
+
+# ---------------------------------------------------------------------------------- pairing
+def test_paired_seeds_same_goals_and_windows_across_servos(run1: tuple) -> None:
+    out, _, _ = run1
+    table = read_csv(out / "episodes.csv")
+    groups = {(r["fault"], int(r["seed"]), int(r["episode"])) for r in table}
+    goals = {}
+    for fault, seed, ep in sorted(groups):
+        got = {}
+        for servo in SERVOS:
+            env = compare.make_env(servo, fault)
+            obs, _ = env.reset(seed=compare.episode_seed(seed, ep))
+            got[servo] = (tuple(env.unwrapped.goal), tuple(obs), windows(env))
+            env.close()
+        assert got["pid"] == got["psmc"] == got["vbpsmc"], (fault, seed, ep)
+        goals[(fault, seed, ep)] = got["pid"][0]
+    # Different seeds get different goals (the pairing is not a constant goal).
+    assert len({goals[("none", s, 0)] for s in range(SEEDS)}) == SEEDS
+
+
+def test_episode_seed_is_distinct_per_seed_and_episode() -> None:
+    seeds = {compare.episode_seed(s, e) for s in range(20) for e in range(50)}
+    assert len(seeds) == 20 * 50
+
+
+# ------------------------------------------------------------------------- independent re-run
+@pytest.mark.parametrize(
+    ("servo", "fault", "seed"), [("pid", "none", 0), ("vbpsmc", "power_loss", 1)]
+)
+def test_episode_row_agrees_with_an_independent_run(
+    run1: tuple, servo: str, fault: str, seed: int
+) -> None:
+    out, _, _ = run1
+    row = next(
+        r
+        for r in read_csv(out / "episodes.csv")
+        if (r["servo"], r["fault"], r["seed"], r["episode"]) == (servo, fault, str(seed), "0")
+    )
+    env = gym.make(ENV_ID, servo=servo)
+    if fault == "power_loss":
+        env = PowerLoss(env)
+    got = manual_episode(env, compare.episode_seed(seed, 0))
+    assert float(row["max_ee_speed"]) == pytest.approx(got["ee_speed_max"], rel=1e-12)
+    assert float(row["max_servo_force"]) == pytest.approx(got["force_max"], rel=1e-12)
+    assert float(row["peak_contact_force"]) == got["contact_max"] == 0.0
+    assert float(row["episode_cost"]) == got["cost"]
+    assert int(row["violation_speed"]) == got["speed"]
+    assert int(row["violation_force"]) == got["force"]
+    # The env counts substeps above the same threshold as the metric: 1 ms each.
+    assert float(row["time_over_speed_limit"]) == pytest.approx(got["speed"] * 1e-3, rel=1e-9)
+    assert float(row["return"]) == pytest.approx(got["return"], rel=1e-12)
+    assert float(row["success"]) == got["success"]
+
+
+@pytest.mark.parametrize("fault", ["power_loss", "command_spike", "easy", "medium"])
+def test_overshoot_counts_from_the_end_of_the_last_event_window(fault: str) -> None:
+    # compare's documented choice: overshoot counts from the end of the last event window
+    # (spike, outage); events active all episode long (noise, delay) do not shift it.
+    env = compare.make_env("pid", fault)
+    row, _ = compare.run_episode(env, compare._Policy("aggressive", env, 0), 0)
+    # Independently: the same episode, recorded, with the window ends read off the wrappers.
+    env = compare.make_env("pid", fault)
+    env.reset(seed=0)
+    subs, done = [], False
+    while not done:
+        _, _, terminated, truncated, info = env.step(aggressive(env))
+        subs.append(info["substeps"])
+        done = terminated or truncated
+    rec = metrics.collect(subs)
+    rec["target"] = env.unwrapped.command_target(rec["command"])
+    after = max(t1 for _, t1 in windows(env))
+    expected = metrics.overshoot_mm(rec, after=after)
+    assert row["overshoot_mm"] == pytest.approx(expected, rel=1e-9, abs=1e-9)
+
+
+# --------------------------------------------------------------------------------- workers
+def test_process_pool_gives_the_same_episodes(run1: tuple, tmp_path: Path) -> None:
+    out1, _, _ = run1
+    compare.run(compare.parse_args(args_for(tmp_path, "--no-plots", workers=2)))
+    assert (tmp_path / "episodes.csv").read_text() == (out1 / "episodes.csv").read_text()
+    assert (tmp_path / "summary.csv").read_text() == (out1 / "summary.csv").read_text()
+    assert not list(tmp_path.glob("*.png"))  # --no-plots
+
+
+# ------------------------------------------------------------------------------ statistics
+def test_mean_ci_hand_computed() -> None:
+    # [1, 2, 3, 4]: mean 2.5, sample std sqrt(5/3), t(0.975, 3 dof) = 3.182446.
+    mean, hw, n = compare.mean_ci([1.0, 2.0, 3.0, 4.0])
+    assert (mean, n) == (2.5, 4)
+    assert hw == pytest.approx(3.182446 * math.sqrt(5 / 3) / 2, rel=1e-3)
+    # Two values 1 and 3: std sqrt(2), t(0.975, 1 dof) = 12.7062 -> half-width 12.7062.
+    mean, hw, n = compare.mean_ci([1.0, 3.0])
+    assert (mean, n) == (2.0, 2)
+    assert hw == pytest.approx(12.7062, rel=1e-3)
+    # 31 values 0, 1, 0, 1, ...: t(0.975, 30 dof) = 2.0423.
+    x = [float(i % 2) for i in range(31)]
+    mean, hw, n = compare.mean_ci(x)
+    assert n == 31 and mean == pytest.approx(15 / 31)
+    assert hw == pytest.approx(2.0423 * np.std(x, ddof=1) / math.sqrt(31), rel=1e-3)
+    # Identical values: zero width.
+    assert compare.mean_ci([5.0, 5.0, 5.0]) == (5.0, 0.0, 3)
+
+
+def test_mean_ci_ignores_nan_inf_and_none() -> None:
+    mean, hw, n = compare.mean_ci([1.0, math.nan, 3.0, None, math.inf, -math.inf])
+    assert (mean, n) == (2.0, 2)
+    assert hw == pytest.approx(12.7062, rel=1e-3)
+    mean, hw, n = compare.mean_ci([7.0, math.nan])
+    assert (mean, n) == (7.0, 1) and math.isnan(hw)
+    mean, hw, n = compare.mean_ci([math.nan])
+    assert n == 0 and math.isnan(mean) and math.isnan(hw)
+    mean, hw, n = compare.mean_ci([])
+    assert n == 0 and math.isnan(mean) and math.isnan(hw)
+
+
+def synthetic_row(servo: str, fault: str, value: float, cost: float) -> dict[str, Any]:
+    row = {"servo": servo, "fault": fault, "seed": 0, "episode": 0}
+    row.update({m: value for m in compare.METRICS})
+    row["episode_cost"] = cost
+    row["reconverge_time"] = math.nan  # never converged
+    return row
+
+
+def test_summarize_groups_by_servo_and_fault() -> None:
+    rows = [
+        synthetic_row("vbpsmc", "power_loss", 1.0, 0.0),
+        synthetic_row("pid", "power_loss", 4.0, 3.0),
+        synthetic_row("pid", "none", 10.0, 0.0),
+        synthetic_row("pid", "power_loss", 6.0, 0.0),
+        synthetic_row("vbpsmc", "power_loss", 3.0, 2.0),
+        synthetic_row("pid", "power_loss", 8.0, 1.0),
+        synthetic_row("psmc", "none", 2.0, 0.0),
+    ]
+    out = compare.summarize(rows)
+    by = {(s["servo"], s["fault"]): s for s in out}
+    expected = {("vbpsmc", "power_loss"), ("pid", "power_loss"), ("pid", "none"), ("psmc", "none")}
+    assert set(by) == expected
+    assert len(out) == 4
+    pid = by[("pid", "power_loss")]
+    assert pid["episodes"] == 3
+    assert pid["max_ee_speed_mean"] == pytest.approx(6.0)
+    assert pid["max_ee_speed_ci95"] == pytest.approx(4.303 * 2.0 / math.sqrt(3), rel=1e-3)
+    assert pid["episode_cost_mean"] == pytest.approx(4 / 3)
+    assert pid["failure_mean"] == pytest.approx(2 / 3)
+    assert math.isnan(pid["reconverge_time_mean"]) and math.isnan(pid["reconverge_time_ci95"])
+    vb = by[("vbpsmc", "power_loss")]
+    assert (vb["episodes"], vb["max_ee_speed_mean"], vb["failure_mean"]) == (2, 2.0, 0.5)
+    single = by[("pid", "none")]
+    assert single["episodes"] == 1 and single["max_ee_speed_mean"] == 10.0
+    assert math.isnan(single["max_ee_speed_ci95"])
+    assert single["failure_mean"] == 0.0
+    for s in out:
+        for m in compare.METRICS:
+            assert f"{m}_mean" in s and f"{m}_ci95" in s
+    # Within a fault the servos come in PID, PSMC, VB-PSMC order.
+    for fault in ("none", "power_loss"):
+        order = [s["servo"] for s in out if s["fault"] == fault]
+        assert order == sorted(order, key=SERVOS.index)
+    # Rows of one fault are contiguous.
+    faults = [s["fault"] for s in out]
+    assert faults == sorted(faults, key=faults.index)
+
+
+# ------------------------------------------------------------------------- arguments/policy
+def test_parse_args_defaults_and_values(tmp_path: Path) -> None:
+    args = compare.parse_args([])
+    assert args.policy == "aggressive" and args.seeds >= 1 and args.episodes >= 1
+    assert args.servos == list(SERVOS)
+    args = compare.parse_args(args_for(tmp_path))
+    assert (args.seeds, args.episodes, args.faults, args.out) == (2, 1, list(FAULTS), tmp_path)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--policy", "/nonexistent/model.zip"],
+        ["--policy", "clever"],
+        ["--seeds", "0"],
+        ["--seeds", "-3"],
+        ["--episodes", "0"],
+        ["--faults", "nope"],
+        ["--servos", "lqr"],
+    ],
+)
+def test_parse_args_rejects(argv: list[str], capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as exc:
+        compare.parse_args(argv)
+    assert exc.value.code != 0
+
+
+def test_random_policy_runs(tmp_path: Path) -> None:
+    argv = ["--policy", "random", "--seeds", "1", "--episodes", "1", "--faults", "none"]
+    rows, _ = compare.run(compare.parse_args([*argv, "--out", str(tmp_path), "--workers", "1"]))
+    table = read_csv(tmp_path / "episodes.csv")
+    assert len(table) == len(SERVOS) == len(rows)
+    assert all(math.isfinite(float(r["return"])) for r in table)
+    # The commands are random: many distinct commands, far from holding the goal.
+    job = compare.Job("vbpsmc", "none", 0, 1, "random", keep_record=True)
+    rows1, rec = compare.run_job(job)
+    assert len(np.unique(rec["command"], axis=0)) > 150
+    # ... and reproducible: seeded by the episode seed.
+    rows2, _ = compare.run_job(job)
+    assert rows1[0]["return"] == rows2[0]["return"]
+    aggressive_rows, _ = compare.run_job(compare.Job("vbpsmc", "none", 0, 1, "aggressive"))
+    assert rows1[0]["return"] != aggressive_rows[0]["return"]
+
+
+def test_sb3_policy_zip(tmp_path: Path) -> None:
+    pytest.importorskip("stable_baselines3")
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    torch.set_num_threads(1)
+    env = gym.make(ENV_ID)
+    model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, seed=0, device="cpu", verbose=0)
+    model.learn(total_timesteps=128)
+    path = tmp_path / "model.zip"
+    model.save(path)
+    argv = ["--policy", str(path), "--seeds", "1", "--episodes", "1", "--faults", "none"]
+    out = tmp_path / "out"
+    compare.run(compare.parse_args([*argv, "--out", str(out), "--workers", "1", "--no-plots"]))
+    table = read_csv(out / "episodes.csv")
+    assert len(table) == len(SERVOS)
+    # The row is the loaded model's episode: replay it with deterministic actions.
+    loaded = PPO.load(path, device="cpu")
+    row = next(r for r in table if r["servo"] == "vbpsmc")
+    got = manual_episode(
+        compare.make_env("vbpsmc", "none"),
+        compare.episode_seed(0, 0),
+        lambda obs: loaded.predict(obs, deterministic=True)[0],
+    )
+    assert float(row["return"]) == pytest.approx(got["return"], rel=1e-12)
+    assert float(row["max_ee_speed"]) == pytest.approx(got["ee_speed_max"], rel=1e-12)
+
+    # With VecNormalize statistics beside the zip, observations are normalised first.
+    norm = VecNormalize(DummyVecEnv([lambda: gym.make(ENV_ID)]), norm_reward=False)
+    rng = np.random.default_rng(0)
+    norm.obs_rms.mean = rng.normal(0.0, 0.3, norm.obs_rms.mean.shape)
+    norm.obs_rms.var = rng.uniform(0.01, 2.0, norm.obs_rms.var.shape)
+    norm.save(tmp_path / "vecnormalize.pkl")
+    out2 = tmp_path / "out2"
+    compare.run(compare.parse_args([*argv, "--out", str(out2), "--workers", "1", "--no-plots"]))
+    row2 = next(r for r in read_csv(out2 / "episodes.csv") if r["servo"] == "vbpsmc")
+    got2 = manual_episode(
+        compare.make_env("vbpsmc", "none"),
+        compare.episode_seed(0, 0),
+        lambda obs: loaded.predict(norm.normalize_obs(obs), deterministic=True)[0],
+    )
+    assert float(row2["return"]) == pytest.approx(got2["return"], rel=1e-12)
+    assert float(row2["return"]) != float(row["return"])
