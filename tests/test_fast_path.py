@@ -1,0 +1,82 @@
+"""The compiled loop (MuJoCo called from numba) equals the Python-level loop bit for bit."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import vbpsmc_gym  # noqa: F401
+from vbpsmc_gym.envs import _mjcall
+from vbpsmc_gym.faults import apply_faults
+
+
+def _rollout(fused: bool, servo: str, space: str, faults: str, steps: int = 60) -> list:
+    env = apply_faults(
+        gym.make("VBPSMCArm-v0", servo=servo, space=space, record_substeps=True), faults
+    )
+    env.unwrapped._fused = fused
+    obs, info = env.reset(seed=7)
+    rng = np.random.default_rng(0)
+    out = [obs]
+    for _ in range(steps):
+        obs, reward, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        out += [obs, reward, term, info["violations"], info["force_max"],
+                info["contact_force_max"], *info["substeps"].values()]  # fmt: skip
+        if term:
+            break
+    return out
+
+
+def test_the_fast_path_is_available() -> None:
+    assert _mjcall.STEP1 != 0 and _mjcall.STEP2 != 0
+    assert gym.make("VBPSMCArm-v0").unwrapped._fused
+
+
+@pytest.mark.parametrize("servo", ["pid", "psmc", "vbpsmc"])
+@pytest.mark.parametrize("space", ["task", "joint"])
+@pytest.mark.parametrize("faults", ["none", "hard"])
+def test_fused_and_python_loops_are_bit_identical(servo: str, space: str, faults: str) -> None:
+    fast, plain = _rollout(True, servo, space, faults), _rollout(False, servo, space, faults)
+    assert len(fast) == len(plain)
+    for a, b in zip(fast, plain, strict=True):
+        if isinstance(a, np.ndarray):
+            assert np.array_equal(a, b)
+        else:
+            assert a == b
+
+
+def test_contact_sensor_matches_the_contacts_net_force() -> None:
+    """MuJoCo's contact sensor is the vector sum of the obstacle's contact forces."""
+    import mujoco
+
+    env = apply_faults(gym.make("VBPSMCArm-v0", servo="pid", record_substeps=True), "contact")
+    env.reset(seed=1)
+    base = env.unwrapped
+    action = np.clip(base.action_for(base.goal), -1, 1)
+    pressed = 0
+    for _ in range(40):
+        env.step(action)
+        m, d = base.model, base.data
+        # Resolve the current state as the loop does; d.contact and efc_force then belong to
+        # the same state as the sensor (integration does not touch them).
+        mujoco.mj_step2(m, d)
+        if d.ncon == 0:
+            mujoco.mj_step1(m, d)
+            continue
+        net = np.zeros(3)
+        buf = np.zeros(6)
+        obstacle = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "obstacle")
+        for i in range(d.ncon):
+            mujoco.mj_contactForce(m, d, i, buf)
+            con = d.contact[i]
+            f = con.frame.reshape(3, 3).T @ buf[:3]
+            net += f if con.geom1 == obstacle else -f
+        adr = base._sensor_adr
+        assert d.sensordata[adr] == d.ncon
+        sensed = d.sensordata[adr + 1 : adr + 4]
+        assert np.allclose(np.abs(sensed), np.abs(net), rtol=1e-9, atol=1e-9)
+        assert np.linalg.norm(net) > 0
+        pressed += 1
+        mujoco.mj_step1(m, d)
+    assert pressed > 10
