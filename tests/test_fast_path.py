@@ -20,7 +20,7 @@ def _rollout(fused: bool, servo: str, space: str, faults: str, steps: int = 60) 
     rng = np.random.default_rng(0)
     out = [obs]
     for _ in range(steps):
-        obs, reward, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        obs, reward, term, _, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
         out += [obs, reward, term, info["violations"], info["force_max"],
                 info["contact_force_max"], *info["substeps"].values()]  # fmt: skip
         if term:
