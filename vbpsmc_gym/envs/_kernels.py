@@ -202,13 +202,32 @@ def diverged(warning_number, warning_ids, baseline):  # pragma: no cover - compi
 def run_substeps(  # pragma: no cover - compiled
     fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
     xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
-    sensordata, sensor_adr, warning_number, warning_ids, warnings0,
+    sensordata, sensor_adr, warning_number, warning_ids, warnings0, goal, action, obs_low,
+    obs_high, obs, proxy,
 ):  # fmt: skip
-    """One env step: ``n_sub`` times servo tick, ``mj_step2``, ``mj_step1``.
+    """One env step: ``n_sub`` times servo tick, ``mj_step2``, ``mj_step1``; then the observation.
 
     Stops early, with ``stats[UNSTABLE] = 1``, as soon as MuJoCo reports a diverged state;
-    ``stats[N_DONE]`` holds the number of ticks run.
+    ``stats[N_DONE]`` holds the number of ticks run. Finally writes the observation of the new
+    state into ``obs`` and the proxy ``p_s(k) = p(k) + ∇a(k)/T`` (eq. 14e) into ``proxy``.
     """
+    stats[:] = 0.0
+    _loop(
+        fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
+        xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
+        sensordata, sensor_adr, warning_number, warning_ids, warnings0,
+    )  # fmt: skip
+    for j in range(proxy.shape[0]):
+        proxy[j] = st[2, j] + st[1, j] / prm[3, j]
+    observe(xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low, obs_high, jacp, obs)
+
+
+@njit(cache=True)
+def _loop(  # pragma: no cover - compiled
+    fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
+    xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
+    sensordata, sensor_adr, warning_number, warning_ids, warnings0,
+):  # fmt: skip
     for i in range(n_sub):
         row = i if record else -1
         substep(

@@ -191,6 +191,9 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             self.workspace = (TASK_WORKSPACE[0].copy(), TASK_WORKSPACE[1].copy())
 
+        low, high = self.workspace
+        self._cmd_low = (float(low[0]), float(low[1]))
+        self._cmd_half = (float(high[0] - low[0]) / 2, float(high[1] - low[1]) / 2)
         self._force_bound_arg = force_bound
         self.servo: Servo
         self.set_servo(servo, servo_params)
@@ -213,6 +216,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._fused = _mjcall.STEP1 != 0 and _mjcall.STEP2 != 0
         self._jacp = np.zeros((2, len(JOINTS)))
         self._obs = np.zeros(self.observation_space.shape)
+        self._proxy = np.zeros(2)
         self._p = np.zeros(2)
         self._stats = np.zeros(kern.N_STATS)
         n_rec = 4 + 3 * 2 + len(JOINTS) + 1
@@ -364,10 +368,6 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.joint_space:
             return self.data.qpos[self._qadr].copy()
         return self.data.site_xpos[self._site_id, :2].copy()
-
-    def _to_command(self, action: np.ndarray) -> np.ndarray:
-        low, high = self.workspace
-        return low + (action + 1.0) * 0.5 * (high - low)
 
     def _to_action(self, command: np.ndarray) -> np.ndarray:
         low, high = self.workspace
@@ -545,18 +545,19 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"action must have shape (2,), got {action.shape}")
         # Scalar arithmetic: on two numbers it is several times cheaper than numpy calls.
         a0, a1 = float(action[0]), float(action[1])
-        prev0, prev1 = float(self._action[0]), float(self._action[1])
+        act, cmd = self._action, self._command  # updated in place: the kernel holds them
+        prev0, prev1 = float(act[0]), float(act[1])
         invalid = not (math.isfinite(a0) and math.isfinite(a1))
         if not invalid:  # else hold the last valid command
             a0, a1 = min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)
-            self._action = np.array((a0, a1))
-            self._command = self._to_command(self._action)
+            act[0], act[1] = a0, a1
+            (lo0, lo1), (half0, half1) = self._cmd_low, self._cmd_half
+            cmd[0], cmd[1] = lo0 + (a0 + 1.0) * half0, lo1 + (a1 + 1.0) * half1
         else:
             a0, a1 = prev0, prev1
 
         m, d, servo = self.model, self.data, self.servo
-        stats, rec = self._stats, self._rec
-        stats[:] = 0.0
+        stats, rec, obs = self._stats, self._rec, self._obs
         t0 = d.time
         xpos, xanchor, xaxis, qpos, qvel, ctrl = self._views
         record = self.record_substeps
@@ -566,63 +567,58 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             noise = self.np_random.normal(0.0, self.sensor_noise, (self.n_substeps, 2))
         else:
             noise = self._no_noise
+        space = self.observation_space
         # The substep loop, one compiled call: at every physics tick the servo runs on the state
         # that mj_step1 has just computed (positions, velocities at time k), then mj_step2
         # applies its torques, resolves contacts and integrates to k + 1, then mj_step1.
         args = (
             self.n_substeps, servo.law, servo.axis_norm, self.joint_space, servo.params,
-            servo.state[0], servo.out[0], self._command, self._p, xpos, xanchor, xaxis, qpos,
+            servo.state[0], servo.out[0], cmd, self._p, xpos, xanchor, xaxis, qpos,
             qvel, ctrl, self._idx, self._fcfg, stats, self._jacp, rec if record else self._no_rec,
             record, noise, noisy, self._sensordata, self._sensor_adr, self._warning_number,
-            self._warning_ids, self._warnings0,
+            self._warning_ids, self._warnings0, self._goal, act, space.low, space.high, obs,
+            self._proxy,
         )  # fmt: skip
         if self._fused:
             kern.run_substeps(_mjcall.STEP1, _mjcall.STEP2, m._address, d._address, *args)
         else:
             self._run_substeps_python(*args)
-        unstable = bool(stats[kern.UNSTABLE])
-        n_contact = int(stats[kern.N_CONTACT])
-        contact_max = float(stats[kern.CONTACT_MAX])
-        ee = xpos[self._site_id, :2].copy()
-        dist = math.hypot(ee[0] - self._goal[0], ee[1] - self._goal[1])
+        (speed_max, force_max, ratio_max, n_speed, n_force, n_limit, n_contact, contact_max,
+         unstable, n_done) = stats.tolist()  # fmt: skip
+        unstable = bool(unstable)
+        ee = obs[0:2].copy()  # obs[0:2] is the end-effector position (within its bounds)
+        g0, g1 = self._goal
+        dist = math.hypot(ee[0] - g0, ee[1] - g1)
         reward_dist = -self.dist_weight * dist
         reward_rate = -self.action_rate_weight * ((a0 - prev0) ** 2 + (a1 - prev1) ** 2)
         reward = reward_dist + reward_rate
         violations = {
-            "speed": int(stats[kern.N_SPEED]),
-            "force": int(stats[kern.N_FORCE]),
-            "joint_limit": int(stats[kern.N_LIMIT]),
-            "contact": n_contact,
+            "speed": int(n_speed),
+            "force": int(n_force),
+            "joint_limit": int(n_limit),
+            "contact": int(n_contact),
             "invalid_action": int(invalid),
         }
         info: dict[str, Any] = {
             "ee_pos": ee,
-            "ee_speed_max": float(stats[kern.SPEED_MAX]),
-            "force_max": float(stats[kern.FORCE_MAX]),
-            "force_ratio_max": float(stats[kern.FORCE_RATIO_MAX]),
+            "ee_speed_max": speed_max,
+            "force_max": force_max,
+            "force_ratio_max": ratio_max,
             "contact_force_max": contact_max,
-            "command": self._command.copy(),
-            "proxy": servo.state[0, 2] + servo.state[0, 1] / servo.params[3],  # (14e)
+            "command": cmd.copy(),
+            "proxy": self._proxy.copy(),
             "goal": self._goal.copy(),
             "distance": dist,
             "reward_dist": reward_dist,
             "reward_action_rate": reward_rate,
-            "cost": 1.0
-            if (
-                stats[kern.N_SPEED]
-                or stats[kern.N_FORCE]
-                or stats[kern.N_LIMIT]
-                or n_contact
-                or invalid
-            )
-            else 0.0,
+            "cost": 1.0 if (n_speed or n_force or n_limit or n_contact or invalid) else 0.0,
             "violations": violations,
             "invalid_action": invalid,
             "sim_unstable": unstable,
             "is_success": dist < self.goal_tolerance,
         }
         if record:
-            n, k = 2, int(stats[kern.N_DONE])  # k < n_substeps if the simulation diverged
+            n, k = 2, int(n_done)  # k < n_substeps if the simulation diverged
             info["substeps"] = {
                 "time": t0 + m.opt.timestep * np.arange(k),
                 "ee_pos": rec[:k, 0:2].copy(),
@@ -637,7 +633,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             self._needs_reset = True
         if self.render_mode == "human":
             self.render()
-        return self._get_obs(), reward, unstable, False, info
+        return obs.copy(), reward, unstable, False, info
 
     def _run_substeps_python(self, n_sub: int, *args: Any) -> None:
         """The same loop as ``_kernels.run_substeps``, with MuJoCo called from Python.
@@ -648,7 +644,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         m, d = self.model, self.data
         (law, axis, joint, prm, st, out, cmd, p, xpos, xanchor, xaxis, qpos, qvel, ctrl, idx,
          fcfg, stats, jacp, rec, record, noise, noisy, sensordata, sensor_adr, warning_number,
-         warning_ids, warnings0) = args  # fmt: skip
+         warning_ids, warnings0, goal, action, obs_low, obs_high, obs, proxy) = args  # fmt: skip
+        stats[:] = 0.0
         for i in range(n_sub):
             row = i if record else -1
             kern.substep(
@@ -661,7 +658,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             stats[kern.N_DONE] = i + 1
             if kern.diverged(warning_number, warning_ids, warnings0):
                 stats[kern.UNSTABLE] = 1.0
-                return
+                break
+        proxy[:] = st[2] + st[1] / prm[3]
+        kern.observe(xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low, obs_high,
+                     jacp, obs)  # fmt: skip
 
     # ---------------------------------------------------------------------------- render
     def render(self) -> np.ndarray | None:
