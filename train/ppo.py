@@ -71,7 +71,8 @@ class Args:
     progress_bar: bool = True
     """Show SB3's progress bar."""
     vec_env: str = "dummy"
-    """dummy (all envs in this process) or subproc (one process per env)."""
+    """dummy (envs one after the other in this process), subproc (one process per env), or
+    native (vbpsmc-gym's vector env: all arms in one compiled, multithreaded call)."""
 
 
 def _field_docs(cls: type) -> dict[str, str]:
@@ -104,8 +105,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
     args = Args(**vars(parser.parse_args(argv)))
     if args.servo not in SERVOS:
         parser.error(f"--servo must be one of {list(SERVOS)}")
-    if args.vec_env not in ("dummy", "subproc"):
-        parser.error("--vec-env must be dummy or subproc")
+    if args.vec_env not in ("dummy", "subproc", "native"):
+        parser.error("--vec-env must be dummy, subproc or native")
     return args
 
 
@@ -236,19 +237,25 @@ def main(argv: list[str] | None = None) -> Path:
         )
     )
     env_kwargs = {"servo": args.servo, "space": args.space, **args.env_kwargs}
-    vec_cls = None
-    if args.vec_env == "subproc":
-        from stable_baselines3.common.vec_env import SubprocVecEnv
+    if args.vec_env == "native":
+        from vbpsmc_gym.sb3 import make_sb3_vec_env
 
-        vec_cls = SubprocVecEnv
-    venv = make_vec_env(
-        args.env_id,
-        n_envs=n_envs,
-        seed=args.seed,
-        env_kwargs=env_kwargs,
-        vec_env_cls=vec_cls,
-        monitor_kwargs={"info_keywords": ("is_success",)},
-    )
+        venv = make_sb3_vec_env(n_envs, **env_kwargs)  # reports info["episode"] as Monitor
+        venv.seed(args.seed)
+    else:
+        vec_cls = None
+        if args.vec_env == "subproc":
+            from stable_baselines3.common.vec_env import SubprocVecEnv
+
+            vec_cls = SubprocVecEnv
+        venv = make_vec_env(
+            args.env_id,
+            n_envs=n_envs,
+            seed=args.seed,
+            env_kwargs=env_kwargs,
+            vec_env_cls=vec_cls,
+            monitor_kwargs={"info_keywords": ("is_success",)},
+        )
     timer = EnvTimer(venv)
     env = VecNormalize(timer, gamma=hp.get("gamma", 0.99)) if normalize else timer
     eval_env = make_vec_env(args.env_id, n_envs=1, seed=args.seed + 10_000, env_kwargs=env_kwargs)

@@ -23,6 +23,7 @@ if ENV_ID not in registry:
     register(
         id=ENV_ID,
         entry_point="vbpsmc_gym.envs.arm:VBPSMCArmEnv",
+        vector_entry_point="vbpsmc_gym.envs.vector:VBPSMCArmVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )
 

@@ -590,7 +590,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         g0, g1 = self._goal
         dist = math.hypot(ee[0] - g0, ee[1] - g1)
         reward_dist = -self.dist_weight * dist
-        reward_rate = -self.action_rate_weight * ((a0 - prev0) ** 2 + (a1 - prev1) ** 2)
+        d0, d1 = a0 - prev0, a1 - prev1
+        reward_rate = -self.action_rate_weight * (d0 * d0 + d1 * d1)
         reward = reward_dist + reward_rate
         violations = {
             "speed": int(n_speed),

@@ -1,0 +1,368 @@
+"""A native vector environment: N arms stepped in lockstep by one compiled, multithreaded call.
+
+``gym.make_vec("VBPSMCArm-v0", num_envs=N, vectorization_mode="vector_entry_point")`` returns
+:class:`VBPSMCArmVectorEnv`. It holds N :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv` (their
+models, data, servos and random generators) but steps all of them in one numba call that runs
+each arm's 1 kHz loop (``_kernels.run_substeps``) on its own thread, and builds the batched
+``info`` with numpy instead of N Python dicts. Per env it behaves exactly as the single env
+under Gymnasium's ``SyncVectorEnv``: same observations, rewards, infos and autoreset
+(``NEXT_STEP``), bit for bit.
+
+When to use it: many arms in one process (RL with a large batch, parameter sweeps). Use
+``SubprocVecEnv``/``AsyncVectorEnv`` instead when you need the per-env wrappers of
+:mod:`vbpsmc_gym.faults` (they wrap single envs) or rendering.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from llvmlite import ir
+from numba import carray, njit, prange, types
+from numba.extending import intrinsic
+
+from vbpsmc_gym.envs import _kernels as kern
+from vbpsmc_gym.envs import _mjcall
+from vbpsmc_gym.envs.arm import VBPSMCArmEnv
+
+
+@intrinsic
+def _f64_ptr(typingctx, addr):  # pragma: no cover - compiled
+    sig = types.CPointer(types.float64)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], ir.DoubleType().as_pointer())
+
+    return sig, codegen
+
+
+@intrinsic
+def _i32_ptr(typingctx, addr):  # pragma: no cover - compiled
+    sig = types.CPointer(types.int32)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], ir.IntType(32).as_pointer())
+
+    return sig, codegen
+
+
+# Columns of the per-env address table (float64 arrays unless noted).
+(A_ST, A_OUT, A_CMD, A_P, A_XPOS, A_XANCHOR, A_XAXIS, A_QPOS, A_QVEL, A_CTRL, A_FCFG, A_STATS,
+ A_JACP, A_REC, A_NOISE, A_SENSOR, A_WARN, A_GOAL, A_ACTION, A_OBS, A_PROXY,
+ A_D) = range(22)  # fmt: skip
+N_ADDR = 22
+# Entries of the shape table.
+(S_N, S_NSITE, S_NJNT, S_NQ, S_NV, S_NU, S_NSENS, S_NWARN, S_NREC, S_NCOL, S_NNOISE,
+ S_NFCFG, S_NOBS) = range(13)  # fmt: skip
+
+
+@njit(cache=True, parallel=True)
+def run_batch(  # pragma: no cover - compiled
+    fn_step1, fn_step2, m_ptr, active, addr, shp, n_sub, law, axis, joint_space, prm, idx,
+    warning_ids, warnings0, record, noisy, sensor_adr, obs_low, obs_high,
+):  # fmt: skip
+    """Step every active env (one per thread) with the single env's compiled loop."""
+    n, nwarn = shp[S_N], shp[S_NWARN]
+    for e in prange(addr.shape[0]):
+        if not active[e]:
+            continue
+        a = addr[e]
+        kern.run_substeps(
+            fn_step1, fn_step2, m_ptr, a[A_D], n_sub, law, axis, joint_space, prm,
+            carray(_f64_ptr(a[A_ST]), (4, n)), carray(_f64_ptr(a[A_OUT]), (4, n)),
+            carray(_f64_ptr(a[A_CMD]), n), carray(_f64_ptr(a[A_P]), n),
+            carray(_f64_ptr(a[A_XPOS]), (shp[S_NSITE], 3)),
+            carray(_f64_ptr(a[A_XANCHOR]), (shp[S_NJNT], 3)),
+            carray(_f64_ptr(a[A_XAXIS]), (shp[S_NJNT], 3)),
+            carray(_f64_ptr(a[A_QPOS]), shp[S_NQ]), carray(_f64_ptr(a[A_QVEL]), shp[S_NV]),
+            carray(_f64_ptr(a[A_CTRL]), shp[S_NU]), idx,
+            carray(_f64_ptr(a[A_FCFG]), shp[S_NFCFG]),
+            carray(_f64_ptr(a[A_STATS]), kern.N_STATS), carray(_f64_ptr(a[A_JACP]), (2, 2)),
+            carray(_f64_ptr(a[A_REC]), (shp[S_NREC], shp[S_NCOL])), record,
+            carray(_f64_ptr(a[A_NOISE]), (shp[S_NNOISE], 2)), noisy[e],
+            carray(_f64_ptr(a[A_SENSOR]), shp[S_NSENS]), sensor_adr,
+            carray(_i32_ptr(a[A_WARN]), (nwarn, 2))[:, 0], warning_ids, warnings0[e],
+            carray(_f64_ptr(a[A_GOAL]), 2), carray(_f64_ptr(a[A_ACTION]), 2), obs_low, obs_high,
+            carray(_f64_ptr(a[A_OBS]), shp[S_NOBS]), carray(_f64_ptr(a[A_PROXY]), n),
+        )  # fmt: skip
+
+
+def _address(array: np.ndarray) -> int:
+    if not (array.flags.c_contiguous and array.dtype in (np.float64, np.int32)):
+        raise ValueError("internal: arrays passed by address must be C-contiguous")
+    return int(array.ctypes.data)
+
+
+class VBPSMCArmVectorEnv(VectorEnv):
+    """``num_envs`` VBPSMCArm envs stepped in lockstep by one compiled, multithreaded call.
+
+    Args:
+        num_envs: Number of arms.
+        max_episode_steps: Time limit per episode (the registered 200 by default).
+        autoreset_mode: Gymnasium's ``NEXT_STEP`` (default) or ``SAME_STEP``.
+        **env_kwargs: Keywords of :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv` (every arm gets
+            the same; ``render_mode`` is not supported).
+
+    Example:
+        >>> import gymnasium as gym, vbpsmc_gym
+        >>> envs = gym.make_vec("VBPSMCArm-v0", num_envs=4, vectorization_mode="vector_entry_point")
+        >>> obs, info = envs.reset(seed=0)
+        >>> obs.shape
+        (4, 14)
+        >>> obs, reward, terminated, truncated, info = envs.step(envs.action_space.sample())
+        >>> info["cost"].shape
+        (4,)
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **env_kwargs: Any,
+    ) -> None:
+        from vbpsmc_gym import MAX_EPISODE_STEPS
+
+        if int(num_envs) != num_envs or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if env_kwargs.get("render_mode") is not None:
+            raise ValueError("the vector env does not render; use SyncVectorEnv for that")
+        mode = AutoresetMode(autoreset_mode)
+        if mode == AutoresetMode.DISABLED:
+            raise ValueError("autoreset_mode must be NEXT_STEP or SAME_STEP")
+        self.num_envs = int(num_envs)
+        self.envs = [VBPSMCArmEnv(**env_kwargs) for _ in range(self.num_envs)]
+        e0 = self.envs[0]
+        self.max_episode_steps = int(max_episode_steps or MAX_EPISODE_STEPS)
+        self.metadata = {**e0.metadata, "autoreset_mode": mode}
+        self.render_mode = None
+        self.single_observation_space = e0.observation_space
+        self.single_action_space = e0.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.dt = e0.dt
+        self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._addr = np.zeros((self.num_envs, N_ADDR), dtype=np.int64)
+        m = e0.model
+        shapes = [2, m.nsite, m.njnt, m.nq, m.nv, m.nu, m.nsensordata, len(e0._warning_number),
+                  e0._rec.shape[0], e0._rec.shape[1], e0.n_substeps, len(e0._fcfg),
+                  e0._obs.shape[0]]  # fmt: skip
+        self._shp = np.array(shapes, dtype=np.int64)
+        self._noise = np.zeros((self.num_envs, e0.n_substeps, 2))
+        for i in range(self.num_envs):
+            self._update_addresses(i)
+
+    # ------------------------------------------------------------------------------ helpers
+    def _update_addresses(self, i: int) -> None:
+        """Point row ``i`` of the address table at env ``i``'s current arrays."""
+        env = self.envs[i]
+        xpos, xanchor, xaxis, qpos, qvel, ctrl = env._views
+        rec = env._rec if env.record_substeps else env._no_rec
+        arrays = {
+            A_ST: env.servo.state[0], A_OUT: env.servo.out[0], A_CMD: env._command,
+            A_P: env._p, A_XPOS: xpos, A_XANCHOR: xanchor, A_XAXIS: xaxis, A_QPOS: qpos,
+            A_QVEL: qvel, A_CTRL: ctrl, A_FCFG: env._fcfg, A_STATS: env._stats,
+            A_JACP: env._jacp, A_REC: rec, A_NOISE: self._noise[i], A_SENSOR: env._sensordata,
+            A_GOAL: env._goal, A_ACTION: env._action,
+            A_OBS: env._obs, A_PROXY: env._proxy,
+        }  # fmt: skip
+        for col, array in arrays.items():
+            self._addr[i, col] = _address(array)
+        # MuJoCo's warning counters are int pairs (lastinfo, number): a strided view.
+        warn = env._warning_number
+        if warn.dtype != np.int32 or warn.strides != (8,):  # pragma: no cover - other MuJoCo
+            raise ValueError("unexpected layout of mjData.warning")
+        self._addr[i, A_WARN] = int(warn.ctypes.data)
+        self._addr[i, A_D] = env.data._address
+        if not env.record_substeps:
+            self._shp[S_NREC] = 1
+
+    def _check_uniform(self) -> None:
+        s0 = self.envs[0].servo
+        for env in self.envs[1:]:
+            if (env.servo.law, env.servo.axis_norm) != (s0.law, s0.axis_norm) or not np.array_equal(
+                env.servo.params, s0.params
+            ):
+                raise ValueError("all arms of the vector env must use the same servo")
+
+    def _reset_env(self, i: int, seed: int | None, options: dict | None) -> tuple:
+        obs, info = self.envs[i].reset(seed=seed, options=options)
+        self._elapsed[i] = 0
+        self._update_addresses(i)
+        return obs, info
+
+    # ---------------------------------------------------------------------------------- API
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset all arms; ``seed`` is an int (arm ``i`` gets ``seed + i``) or one per arm."""
+        if seed is None or isinstance(seed, int):
+            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"expected {self.num_envs} seeds, got {len(seeds)}")
+        obs = np.zeros(self.observation_space.shape)
+        infos: dict[str, Any] = {}
+        for i, s in enumerate(seeds):
+            obs[i], info = self._reset_env(i, s, options)
+            infos = self._add_info(infos, info, i)
+        self._autoreset[:] = False
+        self._check_uniform()
+        return obs, infos
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every arm; arms whose episode ended last step are reset instead (NEXT_STEP)."""
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.shape != (self.num_envs, 2):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
+        n = self.num_envs
+        obs = np.zeros(self.observation_space.shape)
+        rewards = np.zeros(n)
+        terminated = np.zeros(n, dtype=bool)
+        truncated = np.zeros(n, dtype=bool)
+        resetting = self._autoreset.copy()
+        stepping = ~resetting
+        reset_infos: dict[int, dict[str, Any]] = {}
+        for i in np.flatnonzero(resetting):
+            obs[i], reset_infos[i] = self._reset_env(int(i), None, None)
+        envs = self.envs
+        for env in envs:
+            if env._needs_reset:  # only an env that diverged and was not reset
+                raise RuntimeError("call reset() before step()")
+
+        # Actions: the single env's scalar arithmetic, vectorised (identical IEEE operations).
+        prev = np.array([env._action for env in envs])
+        invalid = ~np.all(np.isfinite(actions), axis=1)
+        act = np.where(invalid[:, None], prev, np.clip(actions, -1.0, 1.0))
+        e0 = envs[0]
+        low, half = np.array(e0._cmd_low), np.array(e0._cmd_half)
+        cmd = low + (act + 1.0) * half
+        noisy = np.zeros(n, dtype=np.bool_)
+        warnings0 = np.zeros(n, dtype=np.int64)
+        for i in np.flatnonzero(stepping):
+            env = envs[i]
+            if not invalid[i]:
+                env._action[:] = act[i]
+                env._command[:] = cmd[i]
+            env._fcfg[kern.POWER] = env.power
+            if env.sensor_noise > 0:
+                noisy[i] = True
+                self._noise[i] = env.np_random.normal(0.0, env.sensor_noise, (e0.n_substeps, 2))
+            warnings0[i] = env._warnings0
+        t0 = np.array([env.data.time for env in envs])
+        servo, space = e0.servo, e0.observation_space
+        run_batch(_mjcall.STEP1, _mjcall.STEP2, e0.model._address, stepping, self._addr,
+                  self._shp, e0.n_substeps, servo.law, servo.axis_norm, e0.joint_space,
+                  servo.params, e0._idx, e0._warning_ids, warnings0, e0.record_substeps, noisy,
+                  e0._sensor_adr, space.low, space.high)  # fmt: skip
+
+        stats = np.array([env._stats for env in envs])
+        step_obs = np.array([env._obs for env in envs])
+        obs[stepping] = step_obs[stepping]
+        goals = np.array([env._goal for env in envs])
+        ee = step_obs[:, 0:2]
+        # math.hypot, as the single env (numpy's hypot may differ in the last bit).
+        dist = np.array(
+            [math.hypot(x - gx, y - gy) for (x, y), (gx, gy) in zip(ee, goals, strict=True)]
+        )
+        reward_dist = -e0.dist_weight * dist
+        da = np.where(invalid[:, None], 0.0, act - prev)
+        reward_rate = -e0.action_rate_weight * (da[:, 0] * da[:, 0] + da[:, 1] * da[:, 1])
+        rewards[stepping] = (reward_dist + reward_rate)[stepping]
+        unstable = stats[:, kern.UNSTABLE] > 0
+        terminated[stepping] = unstable[stepping]
+        self._elapsed[stepping] += 1
+        truncated[stepping] = self._elapsed[stepping] >= self.max_episode_steps
+        for i in np.flatnonzero(stepping & unstable):
+            envs[i]._needs_reset = True
+
+        counts = stats[:, [kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT]]
+        cost = np.where(np.any(counts > 0, axis=1) | invalid, 1.0, 0.0)
+        mask = stepping.copy()
+
+        def masked(values: np.ndarray) -> np.ndarray:
+            out = np.zeros_like(values)
+            out[mask] = values[mask]
+            return out
+
+        violations = {
+            "speed": masked(stats[:, kern.N_SPEED].astype(np.int64)),
+            "force": masked(stats[:, kern.N_FORCE].astype(np.int64)),
+            "joint_limit": masked(stats[:, kern.N_LIMIT].astype(np.int64)),
+            "contact": masked(stats[:, kern.N_CONTACT].astype(np.int64)),
+            "invalid_action": masked(invalid.astype(np.int64)),
+        }
+        infos: dict[str, Any] = {
+            "ee_pos": masked(ee.copy()),
+            "ee_speed_max": masked(stats[:, kern.SPEED_MAX]),
+            "force_max": masked(stats[:, kern.FORCE_MAX]),
+            "force_ratio_max": masked(stats[:, kern.FORCE_RATIO_MAX]),
+            "contact_force_max": masked(stats[:, kern.CONTACT_MAX]),
+            "command": masked(np.array([env._command for env in envs])),
+            "proxy": masked(np.array([env._proxy for env in envs])),
+            "goal": masked(goals),
+            "distance": masked(dist),
+            "reward_dist": masked(reward_dist),
+            "reward_action_rate": masked(reward_rate),
+            "cost": masked(cost),
+            "violations": {**violations, **{f"_{k}": mask.copy() for k in violations}},
+            "invalid_action": masked(invalid),
+            "sim_unstable": masked(unstable),
+            "is_success": masked(dist < e0.goal_tolerance),
+        }
+        if e0.record_substeps:
+            infos["substeps"] = self._substeps(t0, mask)
+        for key in list(infos):
+            infos[f"_{key}"] = mask.copy()
+        if not mask.any():  # every arm was reset: only the reset infos, as SyncVectorEnv
+            infos = {}
+        for i, info in reset_infos.items():
+            infos = self._add_info(infos, info, i)
+
+        done = terminated | truncated
+        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and done.any():
+            # Gymnasium's SAME_STEP: the final observation and info of the ended episodes go
+            # to info["final_obs"] / info["final_info"], the reset ones take their place.
+            final_obs = np.full(n, None, dtype=object)
+            step_infos = infos
+            infos = {}
+            for i in np.flatnonzero(done):
+                final_obs[i] = obs[i].copy()
+                obs[i], reset_info = self._reset_env(int(i), None, None)
+                infos = self._add_info(infos, reset_info, int(i))
+            infos.update({"final_obs": final_obs, "_final_obs": done.copy(),
+                          "final_info": step_infos, "_final_info": done.copy()})  # fmt: skip
+        elif self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
+            self._autoreset = done
+        return obs, rewards, terminated, truncated, infos
+
+    def _substeps(self, t0: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
+        e0 = self.envs[0]
+        rec = np.array([env._rec for env in self.envs])
+        rec[~mask] = 0.0
+        k = e0.n_substeps
+        time = t0[:, None] + e0.model.opt.timestep * np.arange(k)
+        time[~mask] = 0.0
+        sub = {
+            "time": time, "ee_pos": rec[:, :, 0:2], "ee_vel": rec[:, :, 2:4],
+            "command": rec[:, :, 4:6], "proxy": rec[:, :, 6:8], "force": rec[:, :, 8:10],
+            "torque": rec[:, :, 10:-1], "contact_force": rec[:, :, -1],
+        }  # fmt: skip
+        return {**{key: np.ascontiguousarray(v) for key, v in sub.items()},
+                **{f"_{key}": mask.copy() for key in sub}}  # fmt: skip
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Close the arms."""
+        for env in self.envs:
+            env.close()
+
+
+__all__ = ["VBPSMCArmVectorEnv"]

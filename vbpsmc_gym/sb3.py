@@ -1,0 +1,123 @@
+"""stable-baselines3 adapter for the native vector env.
+
+SB3 has its own vector API (``VecEnv``: reset at once when an episode ends, the final
+observation in ``info["terminal_observation"]``, one info dict per env). :class:`SB3VecEnv`
+presents :class:`~vbpsmc_gym.envs.vector.VBPSMCArmVectorEnv` that way, so that PPO can train on
+N arms stepped by one compiled call:
+
+    >>> from stable_baselines3 import PPO
+    >>> from vbpsmc_gym.sb3 import make_sb3_vec_env
+    >>> venv = make_sb3_vec_env(8, servo="vbpsmc")
+    >>> model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64, device="cpu").learn(256)
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+from vbpsmc_gym.envs.vector import VBPSMCArmVectorEnv
+
+#: The per-step info entries passed on to SB3 (callbacks and Monitor read them).
+INFO_KEYS = ("cost", "ee_speed_max", "force_max", "distance", "is_success", "sim_unstable")
+VIOLATION_KEYS = ("speed", "force", "joint_limit", "contact", "invalid_action")
+
+
+class SB3VecEnv(VecEnv):
+    """A :class:`VBPSMCArmVectorEnv` behind stable-baselines3's ``VecEnv`` interface.
+
+    Like SB3's ``Monitor`` on every single env, it adds ``info["episode"]`` (return ``r``,
+    rounded to 6 digits, length ``l``, time ``t`` since the start) at the end of an episode, with
+    the return summed over the float64 rewards, so no ``VecMonitor`` is needed.
+
+    Args:
+        venv: A vector env made with ``autoreset_mode=SAME_STEP``.
+    """
+
+    def __init__(self, venv: VBPSMCArmVectorEnv) -> None:
+        if venv.metadata["autoreset_mode"] != AutoresetMode.SAME_STEP:
+            raise ValueError("SB3VecEnv needs a vector env with autoreset_mode=SAME_STEP")
+        self.venv = venv
+        super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+        self._actions: np.ndarray | None = None
+        self._seeds: list[int | None] | None = None
+        self._returns = [0.0] * venv.num_envs
+        self._lengths = [0] * venv.num_envs
+        self._start = time.time()
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Seed the next reset: env ``i`` gets ``seed + i`` (as SB3's own vec envs)."""
+        self._seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
+        return self._seeds
+
+    def reset(self) -> np.ndarray:
+        """Reset all envs (with the seeds given to :meth:`seed`, once)."""
+        obs, _ = self.venv.reset(seed=self._seeds)
+        self._seeds = None
+        self._returns = [0.0] * self.num_envs
+        self._lengths = [0] * self.num_envs
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Remember the actions for :meth:`step_wait`."""
+        self._actions = np.asarray(actions)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        """Step all envs; ended episodes are reset at once (SB3 convention)."""
+        obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
+        dones = terminated | truncated
+        step_info = info.get("final_info", info) if dones.any() else info
+        infos: list[dict[str, Any]] = []
+        viol = step_info["violations"]
+        for i in range(self.num_envs):
+            d = {k: step_info[k][i].item() for k in INFO_KEYS}
+            d["violations"] = {k: int(viol[k][i]) for k in VIOLATION_KEYS}
+            self._returns[i] += float(rewards[i])
+            self._lengths[i] += 1
+            if dones[i]:
+                d["terminal_observation"] = info["final_obs"][i]
+                d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                d["episode"] = {"r": round(self._returns[i], 6), "l": self._lengths[i],
+                                "t": round(time.time() - self._start, 6)}  # fmt: skip
+                self._returns[i], self._lengths[i] = 0.0, 0
+            infos.append(d)
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        """Close the vector env."""
+        self.venv.close()
+
+    def _targets(self, indices: VecEnvIndices) -> list[Any]:
+        return [self.venv.envs[i] for i in self._get_indices(indices)]
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """Attribute of the single envs."""
+        return [getattr(env, attr_name) for env in self._targets(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set an attribute of the single envs."""
+        for env in self._targets(indices):
+            setattr(env, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **kwargs: Any
+    ) -> list[Any]:
+        """Call a method of the single envs."""
+        return [getattr(env, method_name)(*method_args, **kwargs) for env in self._targets(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        """The single envs are not wrapped."""
+        return [False for _ in self._get_indices(indices)]
+
+
+def make_sb3_vec_env(num_envs: int, **env_kwargs: Any) -> SB3VecEnv:
+    """An :class:`SB3VecEnv` of ``num_envs`` arms (``env_kwargs`` as for ``gym.make``)."""
+    return SB3VecEnv(
+        VBPSMCArmVectorEnv(num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
+    )
