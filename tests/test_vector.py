@@ -1,0 +1,104 @@
+"""The native vector env equals N single envs under SyncVectorEnv, bit for bit."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import vbpsmc_gym  # noqa: F401
+from vbpsmc_gym.envs.vector import VBPSMCArmVectorEnv
+
+
+def _same(a, b, path: str = "") -> None:
+    if isinstance(a, tuple):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _same(x, y, f"{path}[{i}]")
+    elif isinstance(a, dict):
+        assert set(a) == set(b), (path, set(a) ^ set(b))
+        for k in a:
+            _same(a[k], b[k], f"{path}/{k}")
+    else:
+        a, b = np.asarray(a), np.asarray(b)
+        assert a.dtype == b.dtype, (path, a.dtype, b.dtype)
+        assert np.array_equal(a, b), path
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"servo": "pid", "space": "joint"},
+        {"servo": "psmc", "record_substeps": True, "control_dt": 0.01},
+    ],
+)
+def test_vector_env_equals_sync_vector_env(kwargs: dict) -> None:
+    n = 3
+    native = gym.make_vec("VBPSMCArm-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                          **kwargs)  # fmt: skip
+    assert isinstance(native.unwrapped, VBPSMCArmVectorEnv)
+    sync = gym.make_vec("VBPSMCArm-v0", num_envs=n, vectorization_mode="sync", **kwargs)
+    _same(native.reset(seed=11), sync.reset(seed=11))
+    rng = np.random.default_rng(1)
+    steps = 2 * native.unwrapped.max_episode_steps + 5  # two autoresets
+    for t in range(steps):
+        actions = rng.uniform(-1.3, 1.3, (n, 2)).astype(np.float32)
+        if t == 3:
+            actions[1, 0] = np.nan  # held command, flagged, on one arm only
+        out_native, out_sync = native.step(actions), sync.step(actions)
+        for a, b in zip(out_native[:4], out_sync[:4], strict=True):
+            assert np.array_equal(a, b), t
+        _same(out_native[4], out_sync[4])
+    native.close()
+    sync.close()
+
+
+def test_metadata_spaces_and_errors() -> None:
+    envs = gym.make_vec("VBPSMCArm-v0", num_envs=4)
+    assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert envs.observation_space.shape == (4, 14) and envs.action_space.shape == (4, 2)
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        envs.step(np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="num_envs"):
+        VBPSMCArmVectorEnv(0)
+    with pytest.raises(ValueError, match="render"):
+        VBPSMCArmVectorEnv(2, render_mode="rgb_array")
+
+
+def test_same_step_autoreset_reports_final_observation() -> None:
+    envs = VBPSMCArmVectorEnv(2, max_episode_steps=3, autoreset_mode="SameStep")
+    envs.reset(seed=0)
+    for _ in range(2):
+        _, _, term, trunc, info = envs.step(np.zeros((2, 2), np.float32))
+        assert not (term | trunc).any() and "final_obs" not in info
+    obs, _, _, trunc, info = envs.step(np.zeros((2, 2), np.float32))
+    assert trunc.all() and info["_final_obs"].all()
+    assert info["final_info"]["cost"].shape == (2,)
+    # The returned observations are the reset ones: the episodes start again at once.
+    assert not np.array_equal(obs[0], info["final_obs"][0])
+
+
+def test_sb3_adapter_equals_dummy_vec_env() -> None:
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from vbpsmc_gym.sb3 import make_sb3_vec_env
+
+    dummy, native = make_vec_env("VBPSMCArm-v0", n_envs=3), make_sb3_vec_env(3)
+    dummy.seed(4)
+    native.seed(4)
+    assert np.array_equal(dummy.reset(), native.reset())
+    rng = np.random.default_rng(0)
+    for _ in range(210):
+        actions = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = dummy.step(actions), native.step(actions)
+        assert np.array_equal(o1, o2) and np.array_equal(r1, r2) and np.array_equal(d1, d2)
+        for a, b in zip(i1, i2, strict=True):
+            for key in ("cost", "is_success", "force_max", "violations"):
+                assert a[key] == b[key]
+            if "terminal_observation" in a:
+                assert np.array_equal(a["terminal_observation"], b["terminal_observation"])
+                assert a["episode"]["r"] == b["episode"]["r"]
+                assert a["episode"]["l"] == b["episode"]["l"]
+                assert a["TimeLimit.truncated"] == b["TimeLimit.truncated"]
