@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from vbpsmc_gym.compare import LABELS, SERVO_NAMES, mean_ci
+from vbpsmc_gym.compare import COLOURS, LABELS, SERVO_NAMES, mean_ci
 
 
 def _runs(root: Path) -> list[tuple[str, int, Path]]:
@@ -81,8 +81,13 @@ def learning_curves(runs: list[tuple[str, int, Path]], out: Path) -> None:
                 }
             )
         for ax, y in ((ax_s, succ), (ax_r, ret)):
-            ax.plot(steps, y.mean(0), label=f"{LABELS[servo]} ({len(curves)} seeds)")
-            ax.fill_between(steps, y.min(0), y.max(0), alpha=0.2)
+            ax.plot(
+                steps,
+                y.mean(0),
+                color=COLOURS[servo],
+                label=f"{LABELS[servo]} ({len(curves)} seeds)",
+            )
+            ax.fill_between(steps, y.min(0), y.max(0), color=COLOURS[servo], alpha=0.2)
     ax_s.set_ylabel("eval success rate")
     ax_r.set_ylabel("eval return")
     for ax in (ax_s, ax_r):
