@@ -469,7 +469,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         goal = np.asarray(goal, dtype=np.float64)
         if goal.shape != (2,) or not np.all(np.isfinite(goal)):
             raise ValueError(f"goal must be a finite (x, y), got {goal!r}")
-        self._goal = goal.copy()
+        self._goal[:] = goal  # in place: the compiled loop (and a vector env) hold the array
         self.data.mocap_pos[self._goal_mocap, :2] = goal
 
     def observation(self) -> np.ndarray:
@@ -519,8 +519,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self.sensor_noise = 0.0
         self.place_obstacle(None)  # also runs mj_forward
         p0 = self._measure()
-        self._command = p0.copy()
-        self._action = self._to_action(p0)
+        self._command[:] = p0  # in place, like the goal
+        self._action[:] = self._to_action(p0)
         self.servo.reset(p0)
         self._warnings0 = self._warning_count()
         self._needs_reset = False

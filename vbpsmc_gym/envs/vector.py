@@ -60,18 +60,25 @@ N_ADDR = 22
  S_NFCFG, S_NOBS) = range(13)  # fmt: skip
 
 
-@njit(cache=True, parallel=True)
-def run_batch(  # pragma: no cover - compiled
+def _run_batch(  # pragma: no cover - compiled
     fn_step1, fn_step2, m_ptr, active, addr, shp, n_sub, law, axis, joint_space, prm, idx,
     warning_ids, warnings0, record, noisy, sensor_adr, obs_low, obs_high,
 ):  # fmt: skip
     """Step every active env (one per thread) with the single env's compiled loop."""
     n, nwarn = shp[S_N], shp[S_NWARN]
-    for e in prange(addr.shape[0]):
-        if not active[e]:
-            continue
-        a = addr[e]
-        kern.run_substeps(
+    for e in prange(addr.shape[0]):  # a plain range where compiled without parallel=True
+        if active[e]:
+            _step_one(fn_step1, fn_step2, m_ptr, addr[e], shp, n_sub, law, axis, joint_space, prm,
+                      idx, warning_ids, warnings0[e], record, noisy[e], sensor_adr, obs_low,
+                      obs_high, n, nwarn)  # fmt: skip
+
+
+@njit(cache=True)
+def _step_one(  # pragma: no cover - compiled
+    fn_step1, fn_step2, m_ptr, a, shp, n_sub, law, axis, joint_space, prm, idx, warning_ids,
+    warnings0, record, noisy, sensor_adr, obs_low, obs_high, n, nwarn,
+):  # fmt: skip
+    kern.run_substeps(
             fn_step1, fn_step2, m_ptr, a[A_D], n_sub, law, axis, joint_space, prm,
             carray(_f64_ptr(a[A_ST]), (4, n)), carray(_f64_ptr(a[A_OUT]), (4, n)),
             carray(_f64_ptr(a[A_CMD]), n), carray(_f64_ptr(a[A_P]), n),
@@ -83,12 +90,18 @@ def run_batch(  # pragma: no cover - compiled
             carray(_f64_ptr(a[A_FCFG]), shp[S_NFCFG]),
             carray(_f64_ptr(a[A_STATS]), kern.N_STATS), carray(_f64_ptr(a[A_JACP]), (2, 2)),
             carray(_f64_ptr(a[A_REC]), (shp[S_NREC], shp[S_NCOL])), record,
-            carray(_f64_ptr(a[A_NOISE]), (shp[S_NNOISE], 2)), noisy[e],
+            carray(_f64_ptr(a[A_NOISE]), (shp[S_NNOISE], 2)), noisy,
             carray(_f64_ptr(a[A_SENSOR]), shp[S_NSENS]), sensor_adr,
-            carray(_i32_ptr(a[A_WARN]), (nwarn, 2))[:, 0], warning_ids, warnings0[e],
+            carray(_i32_ptr(a[A_WARN]), (nwarn, 2))[:, 0], warning_ids, warnings0,
             carray(_f64_ptr(a[A_GOAL]), 2), carray(_f64_ptr(a[A_ACTION]), 2), obs_low, obs_high,
             carray(_f64_ptr(a[A_OBS]), shp[S_NOBS]), carray(_f64_ptr(a[A_PROXY]), n),
         )  # fmt: skip
+
+
+# One thread per arm where there are several arms and cores; a single arm runs serially
+# (waking the thread pool would cost more than it saves).
+run_batch_parallel = njit(cache=True, parallel=True)(_run_batch)
+run_batch_serial = njit(cache=True)(_run_batch)
 
 
 def _address(array: np.ndarray) -> int:
@@ -154,8 +167,26 @@ class VBPSMCArmVectorEnv(VectorEnv):
                   e0._obs.shape[0]]  # fmt: skip
         self._shp = np.array(shapes, dtype=np.int64)
         self._noise = np.zeros((self.num_envs, e0.n_substeps, 2))
-        for i in range(self.num_envs):
+        # The arms' per-step arrays become rows of batched arrays, so that the vector env
+        # reads and writes them without gathering (the single env updates them in place).
+        n = self.num_envs
+        self._stats = np.zeros((n, kern.N_STATS))
+        self._obs = np.zeros((n, e0._obs.shape[0]))
+        self._cmd = np.zeros((n, 2))
+        self._act = np.zeros((n, 2))
+        self._goal = np.zeros((n, 2))
+        self._proxy = np.zeros((n, 2))
+        self._fcfg = np.zeros((n, len(e0._fcfg)))
+        for i, env in enumerate(self.envs):
+            self._fcfg[i] = env._fcfg
+            env._stats, env._obs, env._command = self._stats[i], self._obs[i], self._cmd[i]
+            env._action, env._goal, env._proxy = self._act[i], self._goal[i], self._proxy[i]
+            env._fcfg = self._fcfg[i]
             self._update_addresses(i)
+        import numba
+
+        threads = numba.config.NUMBA_NUM_THREADS
+        self._run = run_batch_parallel if (n > 1 and threads > 1) else run_batch_serial
 
     # ------------------------------------------------------------------------------ helpers
     def _update_addresses(self, i: int) -> None:
@@ -234,44 +265,44 @@ class VBPSMCArmVectorEnv(VectorEnv):
         for i in np.flatnonzero(resetting):
             obs[i], reset_infos[i] = self._reset_env(int(i), None, None)
         envs = self.envs
-        for env in envs:
-            if env._needs_reset:  # only an env that diverged and was not reset
-                raise RuntimeError("call reset() before step()")
+        if any(env._needs_reset for env in envs):  # an env that diverged and was not reset
+            raise RuntimeError("call reset() before step()")
 
         # Actions: the single env's scalar arithmetic, vectorised (identical IEEE operations).
-        prev = np.array([env._action for env in envs])
+        prev = self._act.copy()
         invalid = ~np.all(np.isfinite(actions), axis=1)
         act = np.where(invalid[:, None], prev, np.clip(actions, -1.0, 1.0))
         e0 = envs[0]
         low, half = np.array(e0._cmd_low), np.array(e0._cmd_half)
         cmd = low + (act + 1.0) * half
+        update = stepping & ~invalid
+        self._act[update] = act[update]
+        self._cmd[update] = cmd[update]
+        self._fcfg[:, kern.POWER] = [env.power for env in envs]
         noisy = np.zeros(n, dtype=np.bool_)
-        warnings0 = np.zeros(n, dtype=np.int64)
-        for i in np.flatnonzero(stepping):
-            env = envs[i]
-            if not invalid[i]:
-                env._action[:] = act[i]
-                env._command[:] = cmd[i]
-            env._fcfg[kern.POWER] = env.power
-            if env.sensor_noise > 0:
+        for i, env in enumerate(envs):
+            if env.sensor_noise > 0 and stepping[i]:
                 noisy[i] = True
                 self._noise[i] = env.np_random.normal(0.0, env.sensor_noise, (e0.n_substeps, 2))
-            warnings0[i] = env._warnings0
-        t0 = np.array([env.data.time for env in envs])
+        warnings0 = np.array([env._warnings0 for env in envs], dtype=np.int64)
+        t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
         servo, space = e0.servo, e0.observation_space
-        run_batch(_mjcall.STEP1, _mjcall.STEP2, e0.model._address, stepping, self._addr,
+        self._run(_mjcall.STEP1, _mjcall.STEP2, e0.model._address, stepping, self._addr,
                   self._shp, e0.n_substeps, servo.law, servo.axis_norm, e0.joint_space,
                   servo.params, e0._idx, e0._warning_ids, warnings0, e0.record_substeps, noisy,
                   e0._sensor_adr, space.low, space.high)  # fmt: skip
 
-        stats = np.array([env._stats for env in envs])
-        step_obs = np.array([env._obs for env in envs])
+        stats = self._stats
+        step_obs = self._obs
         obs[stepping] = step_obs[stepping]
-        goals = np.array([env._goal for env in envs])
+        goals = self._goal.copy()
         ee = step_obs[:, 0:2]
         # math.hypot, as the single env (numpy's hypot may differ in the last bit).
         dist = np.array(
-            [math.hypot(x - gx, y - gy) for (x, y), (gx, gy) in zip(ee, goals, strict=True)]
+            [
+                math.hypot(x - gx, y - gy)
+                for (x, y), (gx, gy) in zip(ee.tolist(), goals.tolist(), strict=True)
+            ]
         )
         reward_dist = -e0.dist_weight * dist
         da = np.where(invalid[:, None], 0.0, act - prev)
@@ -284,30 +315,40 @@ class VBPSMCArmVectorEnv(VectorEnv):
         for i in np.flatnonzero(stepping & unstable):
             envs[i]._needs_reset = True
 
-        counts = stats[:, [kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT]]
-        cost = np.where(np.any(counts > 0, axis=1) | invalid, 1.0, 0.0)
         mask = stepping.copy()
+        # Columns of one copy of the statistics (rows of the transpose); for arms that were
+        # reset instead of stepped every entry is 0 and masked out, as in SyncVectorEnv.
+        cols = np.where(mask[:, None], stats, 0.0).T.copy()
+        counts = cols[[kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT]]
+        cost = np.where(np.any(counts > 0, axis=0) | invalid, 1.0, 0.0)
+        if mask.all():
 
-        def masked(values: np.ndarray) -> np.ndarray:
-            out = np.zeros_like(values)
-            out[mask] = values[mask]
-            return out
+            def masked(values: np.ndarray) -> np.ndarray:
+                return values
 
+        else:
+
+            def masked(values: np.ndarray) -> np.ndarray:
+                out = np.zeros_like(values)
+                out[mask] = values[mask]
+                return out
+
+        ints = cols[[kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT]].astype(np.int64)
         violations = {
-            "speed": masked(stats[:, kern.N_SPEED].astype(np.int64)),
-            "force": masked(stats[:, kern.N_FORCE].astype(np.int64)),
-            "joint_limit": masked(stats[:, kern.N_LIMIT].astype(np.int64)),
-            "contact": masked(stats[:, kern.N_CONTACT].astype(np.int64)),
+            "speed": ints[0],
+            "force": ints[1],
+            "joint_limit": ints[2],
+            "contact": ints[3],
             "invalid_action": masked(invalid.astype(np.int64)),
         }
         infos: dict[str, Any] = {
             "ee_pos": masked(ee.copy()),
-            "ee_speed_max": masked(stats[:, kern.SPEED_MAX]),
-            "force_max": masked(stats[:, kern.FORCE_MAX]),
-            "force_ratio_max": masked(stats[:, kern.FORCE_RATIO_MAX]),
-            "contact_force_max": masked(stats[:, kern.CONTACT_MAX]),
-            "command": masked(np.array([env._command for env in envs])),
-            "proxy": masked(np.array([env._proxy for env in envs])),
+            "ee_speed_max": cols[kern.SPEED_MAX],
+            "force_max": cols[kern.FORCE_MAX],
+            "force_ratio_max": cols[kern.FORCE_RATIO_MAX],
+            "contact_force_max": cols[kern.CONTACT_MAX],
+            "command": masked(self._cmd.copy()),
+            "proxy": masked(self._proxy.copy()),
             "goal": masked(goals),
             "distance": masked(dist),
             "reward_dist": masked(reward_dist),
@@ -344,7 +385,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
             self._autoreset = done
         return obs, rewards, terminated, truncated, infos
 
-    def _substeps(self, t0: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
+    def _substeps(self, t0: np.ndarray | None, mask: np.ndarray) -> dict[str, Any]:
         e0 = self.envs[0]
         rec = np.array([env._rec for env in self.envs])
         rec[~mask] = 0.0
