@@ -39,4 +39,5 @@ lint: $(STAMP)
 	$(PY) -m ruff format --check .
 
 clean:
+	find vbpsmc_gym -name "*.nbi" -delete -o -name "*.nbc" -delete
 	rm -rf $(VENV) build dist *.egg-info .pytest_cache .hypothesis

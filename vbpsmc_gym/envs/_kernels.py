@@ -116,14 +116,15 @@ def substep(  # pragma: no cover - compiled
                 p[0] += jacp[0, i] * dq
                 p[1] += jacp[1, i] * dq
     tick(law, axis, prm, st, cmd, p, out)
-    f = out[0]
     power = fcfg[POWER]
     ctrl_lo = FORCE_BOUND + n + 2 * nj
     for i in range(nj):
         if joint_space:
-            tau = f[i]
+            tau = out[0, i]
         else:
-            tau = jacp[0, i] * f[0] + jacp[1, i] * f[1]  # τ = Jᵀ f (statically equivalent)
+            tau = (
+                jacp[0, i] * out[0, 0] + jacp[1, i] * out[0, 1]
+            )  # τ = Jᵀ f (statically equivalent)
         # What the motor delivers: its torque limit (MuJoCo would clamp ctrl the same way),
         # times the power available.
         tau = power * min(max(tau, fcfg[ctrl_lo + i]), fcfg[ctrl_lo + nj + i])
@@ -138,9 +139,9 @@ def substep(  # pragma: no cover - compiled
     sq = 0.0
     ratio = 0.0
     for j in range(n):
-        sq += f[j] * f[j]
+        sq += out[0, j] * out[0, j]
         if axis:
-            ratio = max(ratio, abs(f[j]) / fcfg[FORCE_BOUND + j])
+            ratio = max(ratio, abs(out[0, j]) / fcfg[FORCE_BOUND + j])
     fnorm = np.sqrt(sq)
     if not axis:
         ratio = fnorm / fcfg[FORCE_BOUND]
@@ -164,7 +165,7 @@ def substep(  # pragma: no cover - compiled
         for j in range(n):
             rec[row, 4 + j] = cmd[j]
             rec[row, 4 + n + j] = p[j] + st[1, j] / prm[3, j]  # proxy, eq. (14e)
-            rec[row, 4 + 2 * n + j] = f[j]
+            rec[row, 4 + 2 * n + j] = out[0, j]
 
 
 @njit(cache=True)

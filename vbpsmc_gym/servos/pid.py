@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from vbpsmc_gym.servos.base import PIDConfig, Servo
@@ -10,18 +11,17 @@ from vbpsmc_gym.servos.base import PIDConfig, Servo
 @njit(cache=True)
 def pid_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
     """One tick of eq. (34) for one vector; see :mod:`vbpsmc_gym.servos.base` for layouts."""
-    a, da = st[0], st[1]
     for j in range(p.shape[0]):
         K, B, L, T = prm[0, j], prm[1, j], prm[2, j], prm[3, j]
         da_new = T * (pd[j] - p[j])  # (34a): ∇a(k) = T (p_d(k) - p(k))
-        a_new = a[j] + da_new
+        a_new = st[0, j] + da_new
         # (34b): f(k) = L a(k) + K ∇a(k)/T + B ∇²a(k)/T²
-        f = L * a_new + K * da_new / T + B * (da_new - da[j]) / (T * T)
+        f = L * a_new + K * da_new / T + B * (da_new - st[1, j]) / (T * T)
         out[0, j] = f
         out[2, j] = f  # no saturation: f* = f
-        out[1, j] = out[3, j] = float("nan")  # PID has no proxy velocity u*
-        a[j] = a_new
-        da[j] = da_new
+        out[1, j] = out[3, j] = np.nan  # PID has no proxy velocity u*
+        st[0, j] = a_new
+        st[1, j] = da_new
         st[2, j] = p[j]
         st[3, j] = pd[j]
 

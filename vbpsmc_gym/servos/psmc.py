@@ -10,34 +10,32 @@ from vbpsmc_gym.servos.sat import scaled_sat
 
 @njit(cache=True)
 def psmc_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
-    """One tick of eq. (29) for one vector; see :mod:`vbpsmc_gym.servos.base` for layouts."""
-    a, da, p_prev, pd_prev = st[0], st[1], st[2], st[3]
-    f, u_star, f_star = out[0], out[1], out[2]
+    """One tick of eq. (29) for one vector; see :func:`~vbpsmc_gym.servos.vbpsmc.vbpsmc_tick`."""
     for j in range(p.shape[0]):
         K, B, L, T, H = prm[0, j], prm[1, j], prm[2, j], prm[3, j], prm[5, j]
-        v = (p[j] - p_prev[j]) / T  # v(k) = ∇p(k)/T
-        vd = (pd[j] - pd_prev[j]) / T  # v_d(k) = ∇p_d(k)/T
+        v = (p[j] - st[2, j]) / T  # v(k) = ∇p(k)/T
+        vd = (pd[j] - st[3, j]) / T  # v_d(k) = ∇p_d(k)/T
         c = L * T * T + K * T + B
         # (29a)
-        f_star[j] = (
+        out[2, j] = (
             c / (H + T) * (pd[j] - p[j] + H * (vd - v))
-            + L * a[j]
-            + ((K + L * T) * H - B) / (T * (H + T)) * da[j]
+            + L * st[0, j]
+            + ((K + L * T) * H - B) / (T * (H + T)) * st[1, j]
         )
         # (28a), for plotting and comparison with VB-PSMC; PSMC does not bound it.
-        u_star[j] = (pd[j] - p[j] + H * vd + T * v - da[j] / T) / (H + T)
-        out[3, j] = u_star[j]
-    scaled_sat(f_star, prm[4], axis, f)  # (29b): f(k) = F sat(f*(k)/F)
+        out[1, j] = (pd[j] - p[j] + H * vd + T * v - st[1, j] / T) / (H + T)
+        out[3, j] = out[1, j]
+    scaled_sat(out, 2, prm, 4, axis, out, 0)  # (29b): f(k) = F sat(f*(k)/F)
     for j in range(p.shape[0]):
         K, B, L, T = prm[0, j], prm[1, j], prm[2, j], prm[3, j]
         c = L * T * T + K * T + B
         # (29c) written as (22) plus a(k) = a(k-1) + ∇a(k): algebraically identical, and ∇a
         # is not the difference of two large integrals.
-        da_new = (T * T * f[j] - L * T * T * a[j] + B * da[j]) / c
-        a[j] += da_new
-        da[j] = da_new
-        p_prev[j] = p[j]
-        pd_prev[j] = pd[j]
+        da_new = (T * T * out[0, j] - L * T * T * st[0, j] + B * st[1, j]) / c
+        st[0, j] += da_new
+        st[1, j] = da_new
+        st[2, j] = p[j]
+        st[3, j] = pd[j]
 
 
 class PSMC(Servo):

@@ -20,39 +20,44 @@ NORMS = ("l2", "axis")
 
 
 @njit(cache=True)
-def scaled_sat(x, bound, axis, out):  # pragma: no cover - compiled
-    """Write ``X sat(x / X)`` for one vector ``x`` into ``out``.
+def scaled_sat(x, xr, bound, br, axis, out, orow):  # pragma: no cover - compiled
+    """Write ``X sat(x / X)`` for the vector ``x[xr]`` into ``out[orow]``.
+
+    Rows of 2-D arrays rather than 1-D views, because creating array views costs more than
+    the arithmetic in a compiled 1 kHz loop.
 
     Args:
-        x: Vector of shape ``(n,)``.
-        bound: Bounds ``X`` of shape ``(n,)``; with ``axis=False`` only ``bound[0]`` is used.
-            ``inf`` means no bound.
+        x: Array of shape ``(m, n)``.
+        xr: The row of ``x`` to saturate.
+        bound: Bounds ``X`` of shape ``(k, n)``; ``inf`` means no bound.
+        br: The row of ``bound`` to use; with ``axis=False`` only ``bound[br, 0]`` is used.
         axis: ``False`` for the Euclidean norm (eq. 3), ``True`` for per-coordinate bounds.
-        out: Output of shape ``(n,)``; may not alias ``x``.
+        out: Output array.
+        orow: The row of ``out`` to write; not the same row of the same array as ``x``.
     """
-    n = x.shape[0]
+    n = x.shape[1]
     if axis:
         for j in range(n):
-            out[j] = min(max(x[j], -bound[j]), bound[j])
+            out[orow, j] = min(max(x[xr, j], -bound[br, j]), bound[br, j])
         return
     sq = 0.0
     for j in range(n):
-        sq += x[j] * x[j]
+        sq += x[xr, j] * x[xr, j]
     norm = np.sqrt(sq)
-    X = bound[0]
+    X = bound[br, 0]
     if norm > X:
         scale = X / norm
         for j in range(n):
-            out[j] = x[j] * scale
+            out[orow, j] = x[xr, j] * scale
     else:
         for j in range(n):
-            out[j] = x[j]
+            out[orow, j] = x[xr, j]
 
 
 @njit(cache=True)
 def _sat_rows(x, bound, axis, out):  # pragma: no cover - compiled
     for i in range(x.shape[0]):
-        scaled_sat(x[i], bound, axis, out[i])
+        scaled_sat(x, i, bound, 0, axis, out, i)
 
 
 def sat(x: np.ndarray, bound: float | np.ndarray = 1.0, norm: str = "l2") -> np.ndarray:
@@ -83,5 +88,5 @@ def sat(x: np.ndarray, bound: float | np.ndarray = 1.0, norm: str = "l2") -> np.
         raise ValueError("with norm='l2' the bound must be a scalar")
     x2 = np.ascontiguousarray(x.reshape(-1, n))
     out = np.empty_like(x2)
-    _sat_rows(x2, b, norm == "axis", out)
+    _sat_rows(x2, b.reshape(1, n), norm == "axis", out)
     return out.reshape(x.shape)

@@ -10,32 +10,36 @@ from vbpsmc_gym.servos.sat import scaled_sat
 
 @njit(cache=True)
 def vbpsmc_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
-    """One tick of eq. (28) for one vector; see :mod:`vbpsmc_gym.servos.base` for layouts."""
-    a, da, p_prev, pd_prev = st[0], st[1], st[2], st[3]
-    f, u_star, f_star, u = out[0], out[1], out[2], out[3]
+    """One tick of eq. (28) for one vector; see :mod:`vbpsmc_gym.servos.base` for layouts.
+
+    State rows ``st``: 0 a(k-1), 1 ∇a(k-1), 2 p(k-1), 3 p_d(k-1); output rows ``out``:
+    0 f, 1 u*, 2 f*, 3 u. (Indexed in place: views would cost more than the arithmetic.)
+    """
     n = p.shape[0]
     for j in range(n):
         T, H = prm[3, j], prm[5, j]
-        v = (p[j] - p_prev[j]) / T  # v(k) = ∇p(k)/T
-        vd = (pd[j] - pd_prev[j]) / T  # v_d(k) = ∇p_d(k)/T
+        v = (p[j] - st[2, j]) / T  # v(k) = ∇p(k)/T
+        vd = (pd[j] - st[3, j]) / T  # v_d(k) = ∇p_d(k)/T
         # (28a): u*(k) = (p_d - p + H v_d + T v - ∇a(k-1)/T) / (H + T)
-        u_star[j] = (pd[j] - p[j] + H * vd + T * v - da[j] / T) / (H + T)
-    scaled_sat(u_star, prm[6], axis, u)  # (28b): u(k) = V sat(u*(k)/V)
+        out[1, j] = (pd[j] - p[j] + H * vd + T * v - st[1, j] / T) / (H + T)
+    scaled_sat(out, 1, prm, 6, axis, out, 3)  # (28b): u(k) = V sat(u*(k)/V)
     for j in range(n):
         K, B, L, T = prm[0, j], prm[1, j], prm[2, j], prm[3, j]
-        v = (p[j] - p_prev[j]) / T
+        v = (p[j] - st[2, j]) / T
         # (28c): f* = L a(k-1) + (LT + K) ∇a(k-1)/T + (LT² + KT + B)(u - v)
-        f_star[j] = L * a[j] + (L * T + K) * da[j] / T + (L * T * T + K * T + B) * (u[j] - v)
-    scaled_sat(f_star, prm[4], axis, f)  # (28d): f(k) = F sat(f*(k)/F)
+        out[2, j] = (
+            L * st[0, j] + (L * T + K) * st[1, j] / T + (L * T * T + K * T + B) * (out[3, j] - v)
+        )
+    scaled_sat(out, 2, prm, 4, axis, out, 0)  # (28d): f(k) = F sat(f*(k)/F)
     for j in range(n):
         K, B, L, T = prm[0, j], prm[1, j], prm[2, j], prm[3, j]
         # (28e) written as (22) plus a(k) = a(k-1) + ∇a(k): algebraically identical, and ∇a
         # is not the difference of two large integrals.
-        da_new = (T * T * f[j] - L * T * T * a[j] + B * da[j]) / (L * T * T + K * T + B)
-        a[j] += da_new
-        da[j] = da_new
-        p_prev[j] = p[j]
-        pd_prev[j] = pd[j]
+        da_new = (T * T * out[0, j] - L * T * T * st[0, j] + B * st[1, j]) / (L * T * T + K * T + B)
+        st[0, j] += da_new
+        st[1, j] = da_new
+        st[2, j] = p[j]
+        st[3, j] = pd[j]
 
 
 class VBPSMC(Servo):
