@@ -459,7 +459,8 @@ def test_psmc_infinite_f_equals_pid_from_reset(data: st.DataObject) -> None:
     pid = run_pkg(PID(**{k: g[k] for k in "KBLT"}), pds, ps)
     ref = run_ref(Ref("pid", **g), pds, ps)
     tol = 1e-8 * max(force_scale(ref), force_scale(run_ref(Ref("psmc", **g), pds, ps)))
-    np.testing.assert_allclose(psmc["f"], pid["f"], rtol=0, atol=tol)
+    # + 1e-300: subnormal inputs (hypothesis draws them) carry no relative precision.
+    np.testing.assert_allclose(psmc["f"], pid["f"], rtol=0, atol=tol + 1e-300)
     sa = float(np.max(ref["a_scale"]))
     np.testing.assert_allclose(psmc["a"], pid["a"], rtol=1e-8, atol=1e-8 * sa)
 

@@ -47,14 +47,16 @@ def scaled_sat(x, xr, bound, br, axis, out, orow):  # pragma: no cover - compile
     X = bound[br, 0]
     if norm > X:
         scale = X / norm
-        # Rounding can leave ||x * X/||x|||| one ulp above X; shrink the scale by ulps until
-        # the bound holds in floating point too, so that ||f|| <= F is exact, not approximate.
-        for _ in range(8):
+        # Rounding can leave ||x * X/||x|||| an ulp above X. Shrink the scale by ulps until the
+        # norm is 2 ulps below X, so that ||f|| <= F holds in floating point however the norm is
+        # computed afterwards (with or without fused multiply-adds), not only approximately.
+        target = X * (1.0 - 2.0**-51)
+        for _ in range(16):
             sq2 = 0.0
             for j in range(n):
                 y = x[xr, j] * scale
                 sq2 += y * y
-            if np.sqrt(sq2) <= X:
+            if np.sqrt(sq2) <= target:
                 break
             scale *= 1.0 - 2.0**-52
         for j in range(n):

@@ -60,7 +60,7 @@ class VBPSMC(Servo):
         >>> servo = VBPSMC(V=0.25)
         >>> servo.reset(np.zeros(2))
         >>> f = servo.step(np.array([0.4, 0.0]), np.zeros(2))
-        >>> float(np.linalg.norm(servo.u))  # the proxy's velocity reference is bounded
+        >>> round(float(np.linalg.norm(servo.u)), 9)  # the proxy's velocity reference is bounded
         0.25
     """
 
