@@ -46,7 +46,9 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     (the paper's setting) the servo acts on the end-effector x-y position [m] and the torques
     are ``Jᵀ f``; in ``space="joint"`` it acts on the joint angles [rad] and ``f`` is the
     torque. Each tick runs ``mj_step2`` after the servo and ``mj_step1`` after that, so the
-    servo always measures ``p(k)`` at the current state.
+    servo always measures ``p(k)`` at the current state. The ticks of an env step run in one
+    compiled call (``_kernels.run_substeps``, which calls MuJoCo's C functions directly);
+    ``_run_substeps_python`` is the same loop through the Python bindings, bit-identical.
 
     ## Action Space
     ``Box(-1, 1, (2,), float32)``, mapped affinely onto the command rectangle
@@ -81,7 +83,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     end-effector speed above ``speed_limit * (1 + speed_tolerance)``), ``force`` (servo force
     above the force bound: ``||f|| > F`` for the l2 norm, ``|f_i| > F_i`` per axis), ``joint_limit``
     (a joint outside its range), ``contact`` (a contact with the obstacle), and ``invalid_action``
-    (1 if the action was NaN/inf).
+    (1 if the action was NaN/inf). Also in ``info``: ``ee_pos`` [m] (end of the step),
+    ``ee_speed_max`` [m/s] and ``force_max`` (servo force norm, N or N m) over the substeps,
+    ``force_ratio_max`` (largest ``||f||/F``, or ``|f_i|/F_i`` per axis), ``contact_force_max``
+    [N], ``command``, ``proxy`` (eq. 14e), ``goal``, ``distance`` [m], ``sim_unstable`` and
+    ``is_success``.
 
     ## Starting State
     The arm starts at the ``home`` keyframe (end effector at the workspace centre) plus uniform
@@ -115,8 +121,9 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``goal_tolerance`` [m] (0.02), ``dist_weight`` (1.0), ``action_rate_weight`` (0.01),
       ``reset_noise_scale`` [rad] (0.05).
     - ``record_substeps``: add ``info["substeps"]`` with per-substep arrays ``time`` [s],
-      ``ee_pos`` [m], ``ee_vel`` [m/s], ``command``, ``proxy``, ``force`` (servo space units)
-      and ``torque`` [N m].
+      ``ee_pos`` [m], ``ee_vel`` [m/s], ``command``, ``proxy``, ``force`` (servo space units),
+      ``torque`` [N m] (delivered, after the motors' limits) and ``contact_force`` [N] (net
+      force on the obstacle, from the model's contact sensor).
     - ``render_mode``: ``"rgb_array"`` (headless with ``MUJOCO_GL=egl``) or ``"human"``;
       ``width``/``height`` of the frames.
     - ``model_file``: path of an alternative MJCF model with the same names.
