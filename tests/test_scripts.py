@@ -1,0 +1,23 @@
+"""Smoke tests of the command-line tools (their numbers are measured, not asserted)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from vbpsmc_gym import bench, demo
+
+
+def test_bench_writes_every_table(tmp_path: Path) -> None:
+    out = tmp_path / "bench.json"
+    bench.main(["--steps", "20", "--repeats", "1", "--servos", "vbpsmc", "--spaces", "task",
+                "--substeps", "10", "--num-envs", "2", "--json", str(out)])  # fmt: skip
+    rows = json.loads(out.read_text())
+    assert {r["table"] for r in rows} == {"single", "substeps", "vector"}
+    assert all(r["ratio"] > 0 for r in rows)
+
+
+def test_demo_rollout_reports_the_servos_bounds() -> None:
+    r = demo.step_rollout("vbpsmc", seconds=1.0)
+    assert r["peak_force"] <= 80.0 and 0.25 <= r["peak_speed"] < 0.4
+    assert demo.step_rollout("pid", seconds=1.0)["peak_force"] > 80.0
