@@ -350,18 +350,29 @@ def _claims(fault: str, g: dict[str, dict[str, Any]], force_bound: float) -> lis
             )
         )
         rise = {s: m(s, "contact_servo_force_rise") for s in g}
+        winds_up = rise["pid"] > 10 * max(abs(rise["psmc"]), abs(rise["vbpsmc"]), 1.0)
         out.append(
             "Servo force growth while pressing: "
             + ", ".join(f"{LABELS[s]} {rise[s]:+.0f} N" for s in g)
-            + " (PID's integrator keeps winding up; the motors' torque limits cap what it"
-            " delivers)."
+            + (
+                " (PID's integrator keeps winding up; the motors' torque limits cap what it"
+                " delivers)."
+                if winds_up
+                else " (no integrator wind-up stands out for PID here)."
+            )
         )
         p5 = {s: m(s, "contact_force_5ms") for s in g}
+        above = all(p5[s] > force_bound for s in g)
         out.append(
             "Impact force (peak of the 5 ms average): "
             + ", ".join(f"{LABELS[s]} {p5[s]:.0f} N" for s in g)
-            + ", above F for every servo: at the impact the arm's momentum, not the servo's"
-            " force bound, loads the wall, so the impact grows with the speed at which it hits."
+            + (
+                ", above F for every servo: at the impact the arm's momentum, not the servo's"
+                " force bound, loads the wall, so the impact grows with the speed at which it"
+                " hits."
+                if above
+                else "."
+            )
         )
     return out
 

@@ -82,6 +82,18 @@ class _WindowFault(
         self._last = self._first + max(1, round(self.duration / dt))  # exclusive
         self._t = 0
 
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[ObsType, dict[str, Any]]:
+        """Reset the env and draw this episode's event window."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._draw_window()
+        self._after_reset()
+        return obs, _mark(info, self.name, False)
+
+    def _after_reset(self) -> None:
+        """Per-event set-up once the env is reset and the window drawn."""
+
     @property
     def window(self) -> tuple[float, float]:
         """This episode's event window ``(t_start, t_end)`` [s] in env time."""
@@ -123,16 +135,10 @@ class CommandSpike(_WindowFault[ObsType, ActType]):
         super().__init__(env, start, duration)
         self._spike = np.zeros(2, np.float32)
 
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[ObsType, dict[str, Any]]:
-        """Reset the env and draw this episode's spike time."""
-        obs, info = self.env.reset(seed=seed, options=options)
-        self._draw_window()
+    def _after_reset(self) -> None:
         goal_action = np.clip(self.base.action_for(self.base.goal), -1, 1)
         corners = np.array([[-1, -1], [-1, 1], [1, -1], [1, 1]], np.float32)
         self._spike = corners[np.argmax(np.linalg.norm(corners - goal_action, axis=1))]
-        return obs, _mark(info, self.name, False)
 
     def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
         """Replace the policy's action by the spike while the event is active."""
@@ -177,14 +183,6 @@ class PowerLoss(_WindowFault[ObsType, ActType]):
         duration: float = 0.5,
     ) -> None:
         super().__init__(env, start, duration)
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[ObsType, dict[str, Any]]:
-        """Reset the env (power on) and draw this episode's outage."""
-        obs, info = self.env.reset(seed=seed, options=options)
-        self._draw_window()
-        return obs, _mark(info, self.name, False)
 
     def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step with the power off while the event is active."""

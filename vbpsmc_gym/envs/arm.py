@@ -33,7 +33,6 @@ _WARNINGS = [
     int(mujoco.mjtWarning.mjWARN_BADQACC),
     int(mujoco.mjtWarning.mjWARN_BADCTRL),
 ]
-VIOLATIONS = ("speed", "force", "joint_limit", "contact", "invalid_action")
 
 
 class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
