@@ -23,7 +23,20 @@ SPEED_MAX, FORCE_MAX, FORCE_RATIO_MAX, N_SPEED, N_FORCE, N_LIMIT = range(6)
 N_CONTACT, CONTACT_MAX, UNSTABLE, N_DONE = range(6, 10)
 N_STATS = 10
 # rec columns: ee_pos (2), ee_vel (2), command (n), proxy (n), force (n), torque (nj), contact
-# force (1).
+# force (1); record_fields() names them.
+
+
+def record_fields(n: int) -> dict[str, slice | int]:
+    """Columns of the substep record by ``info["substeps"]`` key (``n`` servo coordinates)."""
+    return {
+        "ee_pos": slice(0, 2),
+        "ee_vel": slice(2, 4),
+        "command": slice(4, 4 + n),
+        "proxy": slice(4 + n, 4 + 2 * n),
+        "force": slice(4 + 2 * n, 4 + 3 * n),
+        "torque": slice(4 + 3 * n, -1),
+        "contact_force": -1,
+    }
 
 
 @njit(cache=True)

@@ -375,9 +375,13 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             return self.data.qpos[self._qadr].copy()
         return self.data.site_xpos[self._site_id, :2].copy()
 
-    def _to_action(self, command: np.ndarray) -> np.ndarray:
+    def _normalise(self, command: np.ndarray) -> np.ndarray:
+        """Inverse of the action map: the (unclipped) action of a command in the servo's space."""
         low, high = self.workspace
-        return np.clip(2.0 * (command - low) / (high - low) - 1.0, -1.0, 1.0)
+        return 2.0 * (command - low) / (high - low) - 1.0
+
+    def _to_action(self, command: np.ndarray) -> np.ndarray:
+        return np.clip(self._normalise(command), -1.0, 1.0)
 
     def _warning_count(self) -> int:
         number = self._warning_number
@@ -467,8 +471,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         target = np.asarray(ee_pos, dtype=np.float64)
         if self.joint_space:
             target = self.inverse_kinematics(target)
-        low, high = self.workspace
-        return (2.0 * (target - low) / (high - low) - 1.0).astype(np.float32)
+        return self._normalise(target).astype(np.float32)
 
     def set_goal(self, goal: np.ndarray) -> None:
         """Move the goal (and its marker) to ``goal = (x, y)`` [m]."""
@@ -625,17 +628,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             "is_success": dist < self.goal_tolerance,
         }
         if record:
-            n, k = 2, int(n_done)  # k < n_substeps if the simulation diverged
-            info["substeps"] = {
-                "time": t0 + m.opt.timestep * np.arange(k),
-                "ee_pos": rec[:k, 0:2].copy(),
-                "ee_vel": rec[:k, 2:4].copy(),
-                "command": rec[:k, 4 : 4 + n].copy(),
-                "proxy": rec[:k, 4 + n : 4 + 2 * n].copy(),
-                "force": rec[:k, 4 + 2 * n : 4 + 3 * n].copy(),
-                "torque": rec[:k, 4 + 3 * n : -1].copy(),
-                "contact_force": rec[:k, -1].copy(),
-            }
+            k = int(n_done)  # k < n_substeps if the simulation diverged
+            info["substeps"] = {"time": t0 + m.opt.timestep * np.arange(k)}
+            for key, cols in kern.record_fields(2).items():
+                info["substeps"][key] = rec[:k, cols].copy()
         if unstable:
             self._needs_reset = True
         if self.render_mode == "human":

@@ -167,6 +167,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
                   e0._obs.shape[0]]  # fmt: skip
         self._shp = np.array(shapes, dtype=np.int64)
         self._noise = np.zeros((self.num_envs, e0.n_substeps, 2))
+        self._cmd_low, self._cmd_half = np.array(e0._cmd_low), np.array(e0._cmd_half)
         # The arms' per-step arrays become rows of batched arrays, so that the vector env
         # reads and writes them without gathering (the single env updates them in place).
         n = self.num_envs
@@ -273,8 +274,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         invalid = ~np.all(np.isfinite(actions), axis=1)
         act = np.where(invalid[:, None], prev, np.clip(actions, -1.0, 1.0))
         e0 = envs[0]
-        low, half = np.array(e0._cmd_low), np.array(e0._cmd_half)
-        cmd = low + (act + 1.0) * half
+        cmd = self._cmd_low + (act + 1.0) * self._cmd_half
         update = stepping & ~invalid
         self._act[update] = act[update]
         self._cmd[update] = cmd[update]
@@ -392,11 +392,9 @@ class VBPSMCArmVectorEnv(VectorEnv):
         k = e0.n_substeps
         time = t0[:, None] + e0.model.opt.timestep * np.arange(k)
         time[~mask] = 0.0
-        sub = {
-            "time": time, "ee_pos": rec[:, :, 0:2], "ee_vel": rec[:, :, 2:4],
-            "command": rec[:, :, 4:6], "proxy": rec[:, :, 6:8], "force": rec[:, :, 8:10],
-            "torque": rec[:, :, 10:-1], "contact_force": rec[:, :, -1],
-        }  # fmt: skip
+        sub = {"time": time}
+        for key, cols in kern.record_fields(2).items():
+            sub[key] = rec[:, :, cols]
         return {**{key: np.ascontiguousarray(v) for key, v in sub.items()},
                 **{f"_{key}": mask.copy() for key in sub}}  # fmt: skip
 
