@@ -80,3 +80,36 @@ def test_contact_sensor_matches_the_contacts_net_force() -> None:
         pressed += 1
         mujoco.mj_step1(m, d)
     assert pressed > 10
+
+
+def _switching_rollout(fused: bool) -> list:
+    """Swap servos, toggle the record and change the power mid-episode."""
+    env = gym.make("VBPSMCArm-v0", servo="vbpsmc").unwrapped
+    env._fused = fused
+    env.reset(seed=3)
+    rng = np.random.default_rng(1)
+    out = []
+    for t in range(48):
+        if t == 10:
+            env.set_servo("pid")
+        if t == 20:
+            env.record_substeps = True
+        if t == 25:
+            env.set_servo("psmc", {"F": 40.0})
+        if t == 30:
+            env.power, env.sensor_noise = 0.5, 1e-4
+        if t == 36:
+            env.record_substeps = False
+            env.reset()
+        obs, reward, _, _, info = env.step(rng.uniform(-1, 1, 2))
+        out += [obs, reward, info["force_max"], info["proxy"], info["command"]]
+        out += list(info.get("substeps", {}).values())
+    return out
+
+
+def test_the_compiled_step_follows_replaced_servos_and_records() -> None:
+    """The compiled step reads the env's arrays by address; replacing them must re-bind."""
+    fast, plain = _switching_rollout(True), _switching_rollout(False)
+    assert len(fast) == len(plain)
+    for a, b in zip(fast, plain, strict=True):
+        assert np.array_equal(a, b)

@@ -10,7 +10,9 @@ that ``Servo.step`` runs.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
 from vbpsmc_gym.envs._mjcall import call_model_data
 from vbpsmc_gym.servos.kernels import tick
@@ -22,6 +24,18 @@ SPEED_THR, POWER, FORCE_BOUND = 0, 1, 2
 SPEED_MAX, FORCE_MAX, FORCE_RATIO_MAX, N_SPEED, N_FORCE, N_LIMIT = range(6)
 N_CONTACT, CONTACT_MAX, UNSTABLE, N_DONE = range(6, 10)
 N_STATS = 10
+# Columns of a context row (int64): everything one env step needs, so that the step is a
+# one-argument call (numba's dispatch costs ~70 ns per argument, and there were 38). Addresses
+# of the env's arrays (float64 unless noted), MuJoCo's, scalars and shapes. Written by
+# VBPSMCArmEnv._bind(); the env holds every array whose address is in its row.
+(C_FN1, C_FN2, C_M, C_D, C_NSUB, C_LAW, C_AXIS, C_JOINT, C_RECORD, C_NOISY, C_SENSOR_ADR,
+ C_WARN0, C_PRM, C_ST, C_OUT, C_CMD, C_P, C_XPOS, C_XANCHOR, C_XAXIS, C_QPOS, C_QVEL, C_CTRL,
+ C_IDX, C_FCFG, C_STATS, C_JACP, C_REC, C_NOISE, C_SENSOR, C_WARN, C_WIDS, C_GOAL, C_ACTION,
+ C_OBS_LOW, C_OBS_HIGH, C_OBS, C_PROXY, C_N, C_NSITE, C_NJNT, C_NQ, C_NV, C_NU, C_NIDX,
+ C_NFCFG, C_NREC, C_NCOL, C_NSENS, C_NWARN, C_NWIDS, C_NOBS) = range(52)  # fmt: skip
+N_CTX = 52
+# C_IDX and C_WIDS hold int64 arrays; C_WARN MuJoCo's int32 warning counters, a strided view
+# (every other int32 of mjData.warning).
 # rec columns: ee_pos (2), ee_vel (2), command (n), proxy (n), force (n), torque (nj), contact
 # force (1); record_fields() names them.
 
@@ -39,7 +53,7 @@ def record_fields(n: int) -> dict[str, slice | int]:
     }
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def ee_jacobian(xpos, xanchor, xaxis, idx, jac):  # pragma: no cover - compiled
     """x-y rows of the end-effector site Jacobian of a chain of hinge joints.
 
@@ -58,7 +72,7 @@ def ee_jacobian(xpos, xanchor, xaxis, idx, jac):  # pragma: no cover - compiled
         jac[1, i] = az * rx - ax * rz
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def observe(  # pragma: no cover - compiled
     xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, low, high, jac, obs
 ):
@@ -85,7 +99,7 @@ def observe(  # pragma: no cover - compiled
         obs[k] = min(max(obs[k], low[k]), high[k])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def substep(  # pragma: no cover - compiled
     law, axis, joint_space, prm, st, out, cmd, p, xpos, xanchor, xaxis, qpos, qvel, ctrl, idx,
     fcfg, stats, jacp, rec, row, noise, noise_row,
@@ -181,7 +195,7 @@ def substep(  # pragma: no cover - compiled
             rec[row, 4 + 2 * n + j] = out[0, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def after_step2(sensordata, sensor_adr, stats, rec, row):  # pragma: no cover - compiled
     """Count the obstacle contact that ``mj_step2`` just resolved at this tick's state.
 
@@ -203,13 +217,68 @@ def after_step2(sensordata, sensor_adr, stats, rec, row):  # pragma: no cover - 
         rec[row, rec.shape[1] - 1] = force
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def diverged(warning_number, warning_ids, baseline):  # pragma: no cover - compiled
     """Whether MuJoCo's divergence warnings rose above ``baseline`` (it then reset mjData)."""
     total = 0
     for w in warning_ids:
         total += warning_number[w]
     return total > baseline
+
+
+@intrinsic
+def _f64_ptr(typingctx, addr):  # pragma: no cover - compiled
+    sig = types.CPointer(types.float64)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], ir.DoubleType().as_pointer())
+
+    return sig, codegen
+
+
+@intrinsic
+def _i64_ptr(typingctx, addr):  # pragma: no cover - compiled
+    sig = types.CPointer(types.int64)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], ir.IntType(64).as_pointer())
+
+    return sig, codegen
+
+
+@intrinsic
+def _i32_ptr(typingctx, addr):  # pragma: no cover - compiled
+    sig = types.CPointer(types.int32)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], ir.IntType(32).as_pointer())
+
+    return sig, codegen
+
+
+@njit(cache=True)
+def run_row(c):  # pragma: no cover - compiled
+    """:func:`run_substeps` on the arrays and scalars of the context row ``c`` (``C_*``)."""
+    n, nj = c[C_N], (c[C_NIDX] - 1) // 4
+    run_substeps(
+        c[C_FN1], c[C_FN2], c[C_M], c[C_D], c[C_NSUB], c[C_LAW], c[C_AXIS] != 0,
+        c[C_JOINT] != 0, carray(_f64_ptr(c[C_PRM]), (7, n)), carray(_f64_ptr(c[C_ST]), (4, n)),
+        carray(_f64_ptr(c[C_OUT]), (4, n)), carray(_f64_ptr(c[C_CMD]), n),
+        carray(_f64_ptr(c[C_P]), n), carray(_f64_ptr(c[C_XPOS]), (c[C_NSITE], 3)),
+        carray(_f64_ptr(c[C_XANCHOR]), (c[C_NJNT], 3)),
+        carray(_f64_ptr(c[C_XAXIS]), (c[C_NJNT], 3)), carray(_f64_ptr(c[C_QPOS]), c[C_NQ]),
+        carray(_f64_ptr(c[C_QVEL]), c[C_NV]), carray(_f64_ptr(c[C_CTRL]), c[C_NU]),
+        carray(_i64_ptr(c[C_IDX]), c[C_NIDX]), carray(_f64_ptr(c[C_FCFG]), c[C_NFCFG]),
+        carray(_f64_ptr(c[C_STATS]), N_STATS), carray(_f64_ptr(c[C_JACP]), (2, nj)),
+        carray(_f64_ptr(c[C_REC]), (c[C_NREC], c[C_NCOL])), c[C_RECORD] != 0,
+        carray(_f64_ptr(c[C_NOISE]), (c[C_NSUB], nj)), c[C_NOISY] != 0,
+        carray(_f64_ptr(c[C_SENSOR]), c[C_NSENS]), c[C_SENSOR_ADR],
+        carray(_i32_ptr(c[C_WARN]), (c[C_NWARN], 2))[:, 0],
+        carray(_i64_ptr(c[C_WIDS]), c[C_NWIDS]), c[C_WARN0],
+        carray(_f64_ptr(c[C_GOAL]), 2), carray(_f64_ptr(c[C_ACTION]), 2),
+        carray(_f64_ptr(c[C_OBS_LOW]), c[C_NOBS]), carray(_f64_ptr(c[C_OBS_HIGH]), c[C_NOBS]),
+        carray(_f64_ptr(c[C_OBS]), c[C_NOBS]), carray(_f64_ptr(c[C_PROXY]), n),
+    )  # fmt: skip
 
 
 @njit(cache=True)

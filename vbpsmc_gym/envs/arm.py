@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -234,7 +235,12 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._renderer: mujoco.Renderer | None = None
         self._viewer: Any = None
         self._needs_reset = True
-        self._no_noise = np.zeros((1, len(JOINTS)))
+        self._noise = np.zeros((self.n_substeps, len(JOINTS)))  # encoder noise of one step
+        # The context row of the compiled step (_kernels.C_*): the addresses of the arrays
+        # above, the servo's and MuJoCo's. _bind() writes it; step() re-binds whenever the
+        # servo's arrays, the force configuration or record_substeps changed.
+        self._ctx = np.zeros(kern.N_CTX, dtype=np.int64)
+        self._bound: tuple[Any, ...] = (None,) * 5
         # Hooks for abnormal events (vbpsmc_gym.faults): both are reset by reset().
         self.power = 1.0  # fraction of the servo's torque the motors deliver
         self.sensor_noise = 0.0  # std of encoder noise on the measured joint angles [rad]
@@ -382,6 +388,61 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _to_action(self, command: np.ndarray) -> np.ndarray:
         return np.clip(self._normalise(command), -1.0, 1.0)
+
+    def _binding(self) -> tuple[Any, ...]:
+        servo = self.servo
+        return (servo.state, servo.out, servo.params, self._fcfg, self.record_substeps)
+
+    def _bind_if_stale(self) -> None:
+        """Re-bind if the servo (or its arrays), the force configuration or the record changed."""
+        if not all(map(operator.is_, self._binding(), self._bound)):
+            self._bind()
+
+    def _bind(self) -> None:
+        """Write the addresses, scalars and shapes of this env's step into its context row.
+
+        Every array whose address goes into the row is held by the env (or its servo), and
+        ``step`` re-binds before the compiled call whenever one of them was replaced, so the
+        row never points at freed memory.
+        """
+        m, d, servo, c = self.model, self.data, self.servo, self._ctx
+        rec = self._rec if self.record_substeps else self._no_rec
+        xpos, xanchor, xaxis, qpos, qvel, ctrl = self._views
+        space = self.observation_space
+        warn = self._warning_number
+        if warn.dtype != np.int32 or warn.strides != (8,):  # pragma: no cover - other MuJoCo
+            raise RuntimeError("unexpected layout of mjData.warning")
+        arrays = {
+            kern.C_PRM: servo.params, kern.C_ST: servo.state[0], kern.C_OUT: servo.out[0],
+            kern.C_CMD: self._command, kern.C_P: self._p, kern.C_XPOS: xpos,
+            kern.C_XANCHOR: xanchor, kern.C_XAXIS: xaxis, kern.C_QPOS: qpos, kern.C_QVEL: qvel,
+            kern.C_CTRL: ctrl, kern.C_IDX: self._idx, kern.C_FCFG: self._fcfg,
+            kern.C_STATS: self._stats, kern.C_JACP: self._jacp, kern.C_REC: rec,
+            kern.C_NOISE: self._noise, kern.C_SENSOR: self._sensordata,
+            kern.C_WIDS: self._warning_ids, kern.C_GOAL: self._goal,
+            kern.C_ACTION: self._action, kern.C_OBS_LOW: space.low, kern.C_OBS_HIGH: space.high,
+            kern.C_OBS: self._obs, kern.C_PROXY: self._proxy,
+        }  # fmt: skip
+        for col, array in arrays.items():
+            if not (array.flags.c_contiguous and array.dtype in (np.float64, np.int64)):
+                raise RuntimeError("internal: arrays passed by address must be C-contiguous")
+            c[col] = array.ctypes.data
+        c[kern.C_WARN] = warn.ctypes.data
+        c[kern.C_FN1], c[kern.C_FN2] = _mjcall.STEP1, _mjcall.STEP2
+        c[kern.C_M], c[kern.C_D] = m._address, d._address
+        c[kern.C_NSUB], c[kern.C_LAW], c[kern.C_AXIS] = self.n_substeps, servo.law, servo.axis_norm
+        c[kern.C_JOINT], c[kern.C_RECORD] = self.joint_space, self.record_substeps
+        c[kern.C_SENSOR_ADR] = self._sensor_adr
+        shapes = {
+            kern.C_N: 2, kern.C_NSITE: m.nsite, kern.C_NJNT: m.njnt, kern.C_NQ: m.nq,
+            kern.C_NV: m.nv, kern.C_NU: m.nu, kern.C_NIDX: len(self._idx),
+            kern.C_NFCFG: len(self._fcfg), kern.C_NREC: rec.shape[0], kern.C_NCOL: rec.shape[1],
+            kern.C_NSENS: m.nsensordata, kern.C_NWARN: len(warn),
+            kern.C_NWIDS: len(self._warning_ids), kern.C_NOBS: len(self._obs),
+        }  # fmt: skip
+        for col, value in shapes.items():
+            c[col] = value
+        self._bound = self._binding()
 
     def _warning_count(self) -> int:
         number = self._warning_number
@@ -531,7 +592,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._command[:] = p0  # in place, like the goal
         self._action[:] = self._to_action(p0)
         self.servo.reset(p0)
-        self._warnings0 = self._warning_count()
+        self._bind()
+        self._ctx[kern.C_WARN0] = self._warning_count()
         self._needs_reset = False
         if self.render_mode == "human":
             self.render()
@@ -565,33 +627,22 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             a0, a1 = prev0, prev1
 
-        m, d, servo = self.model, self.data, self.servo
-        stats, rec, obs = self._stats, self._rec, self._obs
-        t0 = d.time
-        xpos, xanchor, xaxis, qpos, qvel, ctrl = self._views
+        stats, obs, ctx = self._stats, self._obs, self._ctx
+        t0 = self.data.time
         record = self.record_substeps
         self._fcfg[kern.POWER] = self.power
         noisy = self.sensor_noise > 0
         if noisy:
-            noise = self.np_random.normal(0.0, self.sensor_noise, (self.n_substeps, 2))
-        else:
-            noise = self._no_noise
-        space = self.observation_space
+            self._noise[:] = self.np_random.normal(0.0, self.sensor_noise, self._noise.shape)
+        self._bind_if_stale()
+        ctx[kern.C_NOISY] = noisy
         # The substep loop, one compiled call: at every physics tick the servo runs on the state
         # that mj_step1 has just computed (positions, velocities at time k), then mj_step2
         # applies its torques, resolves contacts and integrates to k + 1, then mj_step1.
-        args = (
-            self.n_substeps, servo.law, servo.axis_norm, self.joint_space, servo.params,
-            servo.state[0], servo.out[0], cmd, self._p, xpos, xanchor, xaxis, qpos,
-            qvel, ctrl, self._idx, self._fcfg, stats, self._jacp, rec if record else self._no_rec,
-            record, noise, noisy, self._sensordata, self._sensor_adr, self._warning_number,
-            self._warning_ids, self._warnings0, self._goal, act, space.low, space.high, obs,
-            self._proxy,
-        )  # fmt: skip
         if self._fused:
-            kern.run_substeps(_mjcall.STEP1, _mjcall.STEP2, m._address, d._address, *args)
+            kern.run_row(ctx)
         else:
-            self._run_substeps_python(*args)
+            self._run_substeps_python()
         (speed_max, force_max, ratio_max, n_speed, n_force, n_limit, n_contact, contact_max,
          unstable, n_done) = stats.tolist()  # fmt: skip
         unstable = bool(unstable)
@@ -629,42 +680,46 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         }
         if record:
             k = int(n_done)  # k < n_substeps if the simulation diverged
-            info["substeps"] = {"time": t0 + m.opt.timestep * np.arange(k)}
+            info["substeps"] = {"time": t0 + self.model.opt.timestep * np.arange(k)}
             for key, cols in kern.record_fields(2).items():
-                info["substeps"][key] = rec[:k, cols].copy()
+                info["substeps"][key] = self._rec[:k, cols].copy()
         if unstable:
             self._needs_reset = True
         if self.render_mode == "human":
             self.render()
         return obs.copy(), reward, unstable, False, info
 
-    def _run_substeps_python(self, n_sub: int, *args: Any) -> None:
-        """The same loop as ``_kernels.run_substeps``, with MuJoCo called from Python.
+    def _run_substeps_python(self) -> None:
+        """The same loop as ``_kernels.run_row``, with MuJoCo called from Python.
 
         Used where MuJoCo's C library cannot be located, and by the tests, which check that
         both give bit-identical trajectories.
         """
-        m, d = self.model, self.data
-        (law, axis, joint, prm, st, out, cmd, p, xpos, xanchor, xaxis, qpos, qvel, ctrl, idx,
-         fcfg, stats, jacp, rec, record, noise, noisy, sensordata, sensor_adr, warning_number,
-         warning_ids, warnings0, goal, action, obs_low, obs_high, obs, proxy) = args  # fmt: skip
+        m, d, servo, c = self.model, self.data, self.servo, self._ctx
+        prm, st, out = servo.params, servo.state[0], servo.out[0]
+        xpos, xanchor, xaxis, qpos, qvel, ctrl = self._views
+        record, noisy = bool(c[kern.C_RECORD]), bool(c[kern.C_NOISY])
+        rec = self._rec if record else self._no_rec
+        stats = self._stats
         stats[:] = 0.0
-        for i in range(n_sub):
+        for i in range(self.n_substeps):
             row = i if record else -1
             kern.substep(
-                law, axis, joint, prm, st, out, cmd, p, xpos, xanchor, xaxis, qpos, qvel, ctrl,
-                idx, fcfg, stats, jacp, rec, row, noise, i if noisy else -1,
+                servo.law, servo.axis_norm, self.joint_space, prm, st, out, self._command,
+                self._p, xpos, xanchor, xaxis, qpos, qvel, ctrl, self._idx, self._fcfg, stats,
+                self._jacp, rec, row, self._noise, i if noisy else -1,
             )  # fmt: skip
             mujoco.mj_step2(m, d)
-            kern.after_step2(sensordata, sensor_adr, stats, rec, row)
+            kern.after_step2(self._sensordata, self._sensor_adr, stats, rec, row)
             mujoco.mj_step1(m, d)
             stats[kern.N_DONE] = i + 1
-            if kern.diverged(warning_number, warning_ids, warnings0):
+            if kern.diverged(self._warning_number, self._warning_ids, c[kern.C_WARN0]):
                 stats[kern.UNSTABLE] = 1.0
                 break
-        proxy[:] = st[2] + st[1] / prm[3]
-        kern.observe(xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low, obs_high,
-                     jacp, obs)  # fmt: skip
+        self._proxy[:] = st[2] + st[1] / prm[3]
+        space = self.observation_space
+        kern.observe(xpos, xanchor, xaxis, qpos, qvel, self._idx, self._goal, self._action,
+                     space.low, space.high, self._jacp, self._obs)  # fmt: skip
 
     # ---------------------------------------------------------------------------- render
     def render(self) -> np.ndarray | None:

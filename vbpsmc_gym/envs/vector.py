@@ -21,93 +21,23 @@ from typing import Any
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
-from llvmlite import ir
-from numba import carray, njit, prange, types
-from numba.extending import intrinsic
+from numba import njit, prange
 
 from vbpsmc_gym.envs import _kernels as kern
-from vbpsmc_gym.envs import _mjcall
 from vbpsmc_gym.envs.arm import VBPSMCArmEnv
 
 
-@intrinsic
-def _f64_ptr(typingctx, addr):  # pragma: no cover - compiled
-    sig = types.CPointer(types.float64)(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], ir.DoubleType().as_pointer())
-
-    return sig, codegen
-
-
-@intrinsic
-def _i32_ptr(typingctx, addr):  # pragma: no cover - compiled
-    sig = types.CPointer(types.int32)(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], ir.IntType(32).as_pointer())
-
-    return sig, codegen
-
-
-# Columns of the per-env address table (float64 arrays unless noted).
-(A_ST, A_OUT, A_CMD, A_P, A_XPOS, A_XANCHOR, A_XAXIS, A_QPOS, A_QVEL, A_CTRL, A_FCFG, A_STATS,
- A_JACP, A_REC, A_NOISE, A_SENSOR, A_WARN, A_GOAL, A_ACTION, A_OBS, A_PROXY,
- A_D) = range(22)  # fmt: skip
-N_ADDR = 22
-# Entries of the shape table.
-(S_N, S_NSITE, S_NJNT, S_NQ, S_NV, S_NU, S_NSENS, S_NWARN, S_NREC, S_NCOL, S_NNOISE,
- S_NFCFG, S_NOBS) = range(13)  # fmt: skip
-
-
-def _run_batch(  # pragma: no cover - compiled
-    fn_step1, fn_step2, m_ptr, active, addr, shp, n_sub, law, axis, joint_space, prm, idx,
-    warning_ids, warnings0, record, noisy, sensor_adr, obs_low, obs_high,
-):  # fmt: skip
-    """Step every active env (one per thread) with the single env's compiled loop."""
-    n, nwarn = shp[S_N], shp[S_NWARN]
-    for e in prange(addr.shape[0]):  # a plain range where compiled without parallel=True
+def _run_batch(active, table):  # pragma: no cover - compiled
+    """Step every active env (one per thread) with the single env's compiled step."""
+    for e in prange(table.shape[0]):  # a plain range where compiled without parallel=True
         if active[e]:
-            _step_one(fn_step1, fn_step2, m_ptr, addr[e], shp, n_sub, law, axis, joint_space, prm,
-                      idx, warning_ids, warnings0[e], record, noisy[e], sensor_adr, obs_low,
-                      obs_high, n, nwarn)  # fmt: skip
-
-
-@njit(cache=True)
-def _step_one(  # pragma: no cover - compiled
-    fn_step1, fn_step2, m_ptr, a, shp, n_sub, law, axis, joint_space, prm, idx, warning_ids,
-    warnings0, record, noisy, sensor_adr, obs_low, obs_high, n, nwarn,
-):  # fmt: skip
-    kern.run_substeps(
-            fn_step1, fn_step2, m_ptr, a[A_D], n_sub, law, axis, joint_space, prm,
-            carray(_f64_ptr(a[A_ST]), (4, n)), carray(_f64_ptr(a[A_OUT]), (4, n)),
-            carray(_f64_ptr(a[A_CMD]), n), carray(_f64_ptr(a[A_P]), n),
-            carray(_f64_ptr(a[A_XPOS]), (shp[S_NSITE], 3)),
-            carray(_f64_ptr(a[A_XANCHOR]), (shp[S_NJNT], 3)),
-            carray(_f64_ptr(a[A_XAXIS]), (shp[S_NJNT], 3)),
-            carray(_f64_ptr(a[A_QPOS]), shp[S_NQ]), carray(_f64_ptr(a[A_QVEL]), shp[S_NV]),
-            carray(_f64_ptr(a[A_CTRL]), shp[S_NU]), idx,
-            carray(_f64_ptr(a[A_FCFG]), shp[S_NFCFG]),
-            carray(_f64_ptr(a[A_STATS]), kern.N_STATS), carray(_f64_ptr(a[A_JACP]), (2, 2)),
-            carray(_f64_ptr(a[A_REC]), (shp[S_NREC], shp[S_NCOL])), record,
-            carray(_f64_ptr(a[A_NOISE]), (shp[S_NNOISE], 2)), noisy,
-            carray(_f64_ptr(a[A_SENSOR]), shp[S_NSENS]), sensor_adr,
-            carray(_i32_ptr(a[A_WARN]), (nwarn, 2))[:, 0], warning_ids, warnings0,
-            carray(_f64_ptr(a[A_GOAL]), 2), carray(_f64_ptr(a[A_ACTION]), 2), obs_low, obs_high,
-            carray(_f64_ptr(a[A_OBS]), shp[S_NOBS]), carray(_f64_ptr(a[A_PROXY]), n),
-        )  # fmt: skip
+            kern.run_row(table[e])
 
 
 # One thread per arm where there are several arms and cores; a single arm runs serially
 # (waking the thread pool would cost more than it saves).
 run_batch_parallel = njit(cache=True, parallel=True)(_run_batch)
 run_batch_serial = njit(cache=True)(_run_batch)
-
-
-def _address(array: np.ndarray) -> int:
-    if not (array.flags.c_contiguous and array.dtype in (np.float64, np.int32)):
-        raise ValueError("internal: arrays passed by address must be C-contiguous")
-    return int(array.ctypes.data)
 
 
 class VBPSMCArmVectorEnv(VectorEnv):
@@ -160,16 +90,11 @@ class VBPSMCArmVectorEnv(VectorEnv):
         self.dt = e0.dt
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        self._addr = np.zeros((self.num_envs, N_ADDR), dtype=np.int64)
-        m = e0.model
-        shapes = [2, m.nsite, m.njnt, m.nq, m.nv, m.nu, m.nsensordata, len(e0._warning_number),
-                  e0._rec.shape[0], e0._rec.shape[1], e0.n_substeps, len(e0._fcfg),
-                  e0._obs.shape[0]]  # fmt: skip
-        self._shp = np.array(shapes, dtype=np.int64)
         self._noise = np.zeros((self.num_envs, e0.n_substeps, 2))
         self._cmd_low, self._cmd_half = np.array(e0._cmd_low), np.array(e0._cmd_half)
-        # The arms' per-step arrays become rows of batched arrays, so that the vector env
-        # reads and writes them without gathering (the single env updates them in place).
+        # The arms' per-step arrays and context rows become rows of batched arrays, so that the
+        # vector env reads and writes them without gathering (the single env updates them in
+        # place), and one compiled call steps every arm from its row of the table.
         n = self.num_envs
         self._stats = np.zeros((n, kern.N_STATS))
         self._obs = np.zeros((n, e0._obs.shape[0]))
@@ -177,43 +102,18 @@ class VBPSMCArmVectorEnv(VectorEnv):
         self._act = np.zeros((n, 2))
         self._goal = np.zeros((n, 2))
         self._proxy = np.zeros((n, 2))
-        self._fcfg = np.zeros((n, len(e0._fcfg)))
+        self._table = np.zeros((n, kern.N_CTX), dtype=np.int64)
         for i, env in enumerate(self.envs):
-            self._fcfg[i] = env._fcfg
             env._stats, env._obs, env._command = self._stats[i], self._obs[i], self._cmd[i]
             env._action, env._goal, env._proxy = self._act[i], self._goal[i], self._proxy[i]
-            env._fcfg = self._fcfg[i]
-            self._update_addresses(i)
+            env._noise, env._ctx = self._noise[i], self._table[i]
+            env._bind()
         import numba
 
         threads = numba.config.NUMBA_NUM_THREADS
         self._run = run_batch_parallel if (n > 1 and threads > 1) else run_batch_serial
 
     # ------------------------------------------------------------------------------ helpers
-    def _update_addresses(self, i: int) -> None:
-        """Point row ``i`` of the address table at env ``i``'s current arrays."""
-        env = self.envs[i]
-        xpos, xanchor, xaxis, qpos, qvel, ctrl = env._views
-        rec = env._rec if env.record_substeps else env._no_rec
-        arrays = {
-            A_ST: env.servo.state[0], A_OUT: env.servo.out[0], A_CMD: env._command,
-            A_P: env._p, A_XPOS: xpos, A_XANCHOR: xanchor, A_XAXIS: xaxis, A_QPOS: qpos,
-            A_QVEL: qvel, A_CTRL: ctrl, A_FCFG: env._fcfg, A_STATS: env._stats,
-            A_JACP: env._jacp, A_REC: rec, A_NOISE: self._noise[i], A_SENSOR: env._sensordata,
-            A_GOAL: env._goal, A_ACTION: env._action,
-            A_OBS: env._obs, A_PROXY: env._proxy,
-        }  # fmt: skip
-        for col, array in arrays.items():
-            self._addr[i, col] = _address(array)
-        # MuJoCo's warning counters are int pairs (lastinfo, number): a strided view.
-        warn = env._warning_number
-        if warn.dtype != np.int32 or warn.strides != (8,):  # pragma: no cover - other MuJoCo
-            raise ValueError("unexpected layout of mjData.warning")
-        self._addr[i, A_WARN] = int(warn.ctypes.data)
-        self._addr[i, A_D] = env.data._address
-        if not env.record_substeps:
-            self._shp[S_NREC] = 1
-
     def _check_uniform(self) -> None:
         s0 = self.envs[0].servo
         for env in self.envs[1:]:
@@ -225,7 +125,6 @@ class VBPSMCArmVectorEnv(VectorEnv):
     def _reset_env(self, i: int, seed: int | None, options: dict | None) -> tuple:
         obs, info = self.envs[i].reset(seed=seed, options=options)
         self._elapsed[i] = 0
-        self._update_addresses(i)
         return obs, info
 
     # ---------------------------------------------------------------------------------- API
@@ -278,19 +177,15 @@ class VBPSMCArmVectorEnv(VectorEnv):
         update = stepping & ~invalid
         self._act[update] = act[update]
         self._cmd[update] = cmd[update]
-        self._fcfg[:, kern.POWER] = [env.power for env in envs]
-        noisy = np.zeros(n, dtype=np.bool_)
         for i, env in enumerate(envs):
-            if env.sensor_noise > 0 and stepping[i]:
-                noisy[i] = True
+            env._fcfg[kern.POWER] = env.power
+            noisy = env.sensor_noise > 0 and stepping[i]
+            if noisy:
                 self._noise[i] = env.np_random.normal(0.0, env.sensor_noise, (e0.n_substeps, 2))
-        warnings0 = np.array([env._warnings0 for env in envs], dtype=np.int64)
+            env._bind_if_stale()
+            env._ctx[kern.C_NOISY] = noisy
         t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
-        servo, space = e0.servo, e0.observation_space
-        self._run(_mjcall.STEP1, _mjcall.STEP2, e0.model._address, stepping, self._addr,
-                  self._shp, e0.n_substeps, servo.law, servo.axis_norm, e0.joint_space,
-                  servo.params, e0._idx, e0._warning_ids, warnings0, e0.record_substeps, noisy,
-                  e0._sensor_adr, space.low, space.high)  # fmt: skip
+        self._run(stepping, self._table)
 
         stats = self._stats
         step_obs = self._obs

@@ -9,7 +9,7 @@ from vbpsmc_gym.servos.psmc import psmc_tick
 from vbpsmc_gym.servos.vbpsmc import vbpsmc_tick
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tick(law, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
     """One tick of law ``law`` (0 PID, 1 PSMC, 2 VB-PSMC) for one vector."""
     if law == 0:

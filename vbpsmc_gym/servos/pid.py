@@ -8,7 +8,7 @@ from numba import njit
 from vbpsmc_gym.servos.base import PIDConfig, Servo
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pid_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
     """One tick of eq. (34) for one vector; see :mod:`vbpsmc_gym.servos.base` for layouts."""
     for j in range(p.shape[0]):

@@ -8,7 +8,7 @@ from vbpsmc_gym.servos.base import PSMCConfig, Servo
 from vbpsmc_gym.servos.sat import scaled_sat
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def psmc_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
     """One tick of eq. (29) for one vector; see :func:`~vbpsmc_gym.servos.vbpsmc.vbpsmc_tick`."""
     for j in range(p.shape[0]):

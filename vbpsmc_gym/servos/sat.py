@@ -19,7 +19,7 @@ from numba import njit
 NORMS = ("l2", "axis")
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def scaled_sat(x, xr, bound, br, axis, out, orow):  # pragma: no cover - compiled
     """Write ``X sat(x / X)`` for the vector ``x[xr]`` into ``out[orow]``.
 

@@ -8,7 +8,7 @@ from vbpsmc_gym.servos.base import Servo, VBPSMCConfig
 from vbpsmc_gym.servos.sat import scaled_sat
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def vbpsmc_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
     """One tick of eq. (28) for one vector; see :mod:`vbpsmc_gym.servos.base` for layouts.
 
