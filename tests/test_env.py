@@ -463,6 +463,45 @@ def test_non_finite_actions_hold_last_command(space: str) -> None:
     assert info["invalid_action"] is False and info["violations"]["invalid_action"] == 0
 
 
+def test_action_types_and_shapes() -> None:
+    """float32, float64, lists and ints are the same action; other shapes raise."""
+    rollouts = []
+    for make in (
+        lambda a: np.array(a, np.float32).astype(np.float64),
+        lambda a: np.array(a, np.float32),
+        lambda a: [float(x) for x in np.array(a, np.float32)],
+    ):
+        env = gym.make(ENV_ID).unwrapped
+        out = [env.reset(seed=2)[0]]
+        for a in ([0.25, -0.5], [1.0, 1.0], [-1.0, 0.0]):
+            out.append(env.step(make(a)))
+        rollouts.append(out)
+    assert_same_rollout(rollouts[0], rollouts[1])
+    assert_same_rollout(rollouts[0], rollouts[2])
+    env = gym.make(ENV_ID).unwrapped
+    env.reset(seed=2)
+    env.step(np.array([1, 0]))  # ints are converted
+    np.testing.assert_array_equal(env.unwrapped._action, [1.0, 0.0])
+    for bad in (np.zeros((1, 2)), np.zeros(3), np.float32(0.5)):
+        with pytest.raises(ValueError, match="shape"):
+            env.step(bad)
+
+
+def test_fault_hooks_validate_their_values() -> None:
+    env = gym.make(ENV_ID).unwrapped
+    env.reset(seed=0)
+    for bad in (-0.1, 1.5, np.nan):
+        with pytest.raises(ValueError, match="power"):
+            env.power = bad
+    for bad in (-1e-5, np.inf, np.nan):
+        with pytest.raises(ValueError, match="sensor_noise"):
+            env.sensor_noise = bad
+    env.power, env.sensor_noise = 0.25, 1e-5
+    assert (env.power, env.sensor_noise) == (0.25, 1e-5)
+    env.reset()
+    assert (env.power, env.sensor_noise) == (1.0, 0.0)
+
+
 # ------------------------------------------------------------------------------- determinism
 @pytest.mark.parametrize("servo", SERVOS)
 def test_same_seed_is_bit_identical(servo: str) -> None:

@@ -18,12 +18,12 @@ from vbpsmc_gym.envs._mjcall import call_model_data
 from vbpsmc_gym.servos.kernels import tick
 
 # fcfg: float configuration: [speed threshold, power, force bounds (n), joint lows (nj),
-# joint highs (nj), ctrl lows (nj), ctrl highs (nj)].
+# joint highs (nj), ctrl lows (nj), ctrl highs (nj), command lows (n), command half-ranges (n)].
 SPEED_THR, POWER, FORCE_BOUND = 0, 1, 2
 # stats: per env step.
 SPEED_MAX, FORCE_MAX, FORCE_RATIO_MAX, N_SPEED, N_FORCE, N_LIMIT = range(6)
-N_CONTACT, CONTACT_MAX, UNSTABLE, N_DONE = range(6, 10)
-N_STATS = 10
+N_CONTACT, CONTACT_MAX, UNSTABLE, N_DONE, INVALID = range(6, 11)
+N_STATS = 11
 # Columns of a context row (int64): everything one env step needs, so that the step is a
 # one-argument call (numba's dispatch costs ~70 ns per argument, and there were 38). Addresses
 # of the env's arrays (float64 unless noted), MuJoCo's, scalars and shapes. Written by
@@ -31,9 +31,9 @@ N_STATS = 10
 (C_FN1, C_FN2, C_M, C_D, C_NSUB, C_LAW, C_AXIS, C_JOINT, C_RECORD, C_NOISY, C_SENSOR_ADR,
  C_WARN0, C_PRM, C_ST, C_OUT, C_CMD, C_P, C_XPOS, C_XANCHOR, C_XAXIS, C_QPOS, C_QVEL, C_CTRL,
  C_IDX, C_FCFG, C_STATS, C_JACP, C_REC, C_NOISE, C_SENSOR, C_WARN, C_WIDS, C_GOAL, C_ACTION,
- C_OBS_LOW, C_OBS_HIGH, C_OBS, C_PROXY, C_N, C_NSITE, C_NJNT, C_NQ, C_NV, C_NU, C_NIDX,
- C_NFCFG, C_NREC, C_NCOL, C_NSENS, C_NWARN, C_NWIDS, C_NOBS) = range(52)  # fmt: skip
-N_CTX = 52
+ C_ACT_IN, C_OBS_LOW, C_OBS_HIGH, C_OBS, C_PROXY, C_N, C_NSITE, C_NJNT, C_NQ, C_NV, C_NU, C_NIDX,
+ C_NFCFG, C_NREC, C_NCOL, C_NSENS, C_NWARN, C_NWIDS, C_NOBS) = range(53)  # fmt: skip
+N_CTX = 53
 # C_IDX and C_WIDS hold int64 arrays; C_WARN MuJoCo's int32 warning counters, a strided view
 # (every other int32 of mjData.warning).
 # rec columns: ee_pos (2), ee_vel (2), command (n), proxy (n), force (n), torque (nj), contact
@@ -97,6 +97,26 @@ def observe(  # pragma: no cover - compiled
         obs[6 + j] = action[j]
     for k in range(obs.shape[0]):
         obs[k] = min(max(obs[k], low[k]), high[k])
+
+
+@njit(cache=True, inline="always")
+def apply_action(a_in, action, cmd, fcfg, stats, nj):  # pragma: no cover - compiled
+    """Clip the policy's action ``a_in`` into [-1, 1] and map it onto the command.
+
+    ``cmd = low + (action + 1) · half`` (the ranges in ``fcfg``). A non-finite action is not
+    applied: ``action`` and ``cmd`` keep the last valid values and ``stats[INVALID] = 1``.
+    """
+    n = cmd.shape[0]
+    valid = True
+    for j in range(n):
+        valid = valid and np.isfinite(a_in[j])
+    if valid:
+        lo = FORCE_BOUND + n + 4 * nj
+        for j in range(n):
+            a = min(max(a_in[j], -1.0), 1.0)
+            action[j] = a
+            cmd[j] = fcfg[lo + j] + (a + 1.0) * fcfg[lo + n + j]
+    stats[INVALID] = 0.0 if valid else 1.0
 
 
 @njit(cache=True, inline="always")
@@ -275,8 +295,9 @@ def run_row(c):  # pragma: no cover - compiled
         carray(_f64_ptr(c[C_SENSOR]), c[C_NSENS]), c[C_SENSOR_ADR],
         carray(_i32_ptr(c[C_WARN]), (c[C_NWARN], 2))[:, 0],
         carray(_i64_ptr(c[C_WIDS]), c[C_NWIDS]), c[C_WARN0],
-        carray(_f64_ptr(c[C_GOAL]), 2), carray(_f64_ptr(c[C_ACTION]), 2),
-        carray(_f64_ptr(c[C_OBS_LOW]), c[C_NOBS]), carray(_f64_ptr(c[C_OBS_HIGH]), c[C_NOBS]),
+        carray(_f64_ptr(c[C_GOAL]), 2), carray(_f64_ptr(c[C_ACTION]), n),
+        carray(_f64_ptr(c[C_ACT_IN]), n), carray(_f64_ptr(c[C_OBS_LOW]), c[C_NOBS]),
+        carray(_f64_ptr(c[C_OBS_HIGH]), c[C_NOBS]),
         carray(_f64_ptr(c[C_OBS]), c[C_NOBS]), carray(_f64_ptr(c[C_PROXY]), n),
     )  # fmt: skip
 
@@ -285,16 +306,18 @@ def run_row(c):  # pragma: no cover - compiled
 def run_substeps(  # pragma: no cover - compiled
     fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
     xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
-    sensordata, sensor_adr, warning_number, warning_ids, warnings0, goal, action, obs_low,
+    sensordata, sensor_adr, warning_number, warning_ids, warnings0, goal, action, a_in, obs_low,
     obs_high, obs, proxy,
 ):  # fmt: skip
-    """One env step: ``n_sub`` times servo tick, ``mj_step2``, ``mj_step1``; then the observation.
+    """One env step: the action, ``n_sub`` times servo tick, ``mj_step2``, ``mj_step1``; the obs.
 
-    Stops early, with ``stats[UNSTABLE] = 1``, as soon as MuJoCo reports a diverged state;
+    The policy's action ``a_in`` first becomes the held command (:func:`apply_action`). Stops
+    early, with ``stats[UNSTABLE] = 1``, as soon as MuJoCo reports a diverged state;
     ``stats[N_DONE]`` holds the number of ticks run. Finally writes the observation of the new
     state into ``obs`` and the proxy ``p_s(k) = p(k) + ∇a(k)/T`` (eq. 14e) into ``proxy``.
     """
     stats[:] = 0.0
+    apply_action(a_in, action, cmd, fcfg, stats, jacp.shape[1])
     _loop(
         fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
         xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import operator
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -202,6 +201,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._cmd_low = (float(low[0]), float(low[1]))
         self._cmd_half = (float(high[0] - low[0]) / 2, float(high[1] - low[1]) / 2)
         self._force_bound_arg = force_bound
+        self._power, self._sensor_noise = 1.0, 0.0  # the fault hooks' values, see below
         self.servo: Servo
         self.set_servo(servo, servo_params)
 
@@ -231,6 +231,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._no_rec = np.zeros((1, n_rec))
         self._goal = np.zeros(2)
         self._action = np.zeros(2)
+        self._act_in = np.zeros(2)  # the policy's raw action of the current step
         self._command = np.zeros(2)
         self._renderer: mujoco.Renderer | None = None
         self._viewer: Any = None
@@ -241,9 +242,35 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         # servo's arrays, the force configuration or record_substeps changed.
         self._ctx = np.zeros(kern.N_CTX, dtype=np.int64)
         self._bound: tuple[Any, ...] = (None,) * 5
-        # Hooks for abnormal events (vbpsmc_gym.faults): both are reset by reset().
-        self.power = 1.0  # fraction of the servo's torque the motors deliver
-        self.sensor_noise = 0.0  # std of encoder noise on the measured joint angles [rad]
+        self._warnings0 = 0  # MuJoCo's divergence warnings at reset
+
+    # Hooks for abnormal events (vbpsmc_gym.faults); reset() restores both. They are
+    # properties because the compiled step reads them from the arrays they write.
+    @property
+    def power(self) -> float:
+        """Fraction of the servo's torque that the motors deliver (1 normally, 0 power cut)."""
+        return self._power
+
+    @power.setter
+    def power(self, value: float) -> None:
+        value = float(value)
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"power must be in [0, 1], got {value!r}")
+        self._power = value
+        self._fcfg[kern.POWER] = value
+
+    @property
+    def sensor_noise(self) -> float:
+        """Standard deviation [rad] of the encoder noise on the measured joint angles (0: none)."""
+        return self._sensor_noise
+
+    @sensor_noise.setter
+    def sensor_noise(self, value: float) -> None:
+        value = float(value)
+        if not (value >= 0.0 and math.isfinite(value)):
+            raise ValueError(f"sensor_noise must be >= 0 and finite [rad], got {value!r}")
+        self._sensor_noise = value
+        self._ctx[kern.C_NOISY] = value > 0.0
 
     # ----------------------------------------------------------------------------- set-up
     def _lookup_ids(self) -> None:
@@ -352,10 +379,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self.servo = new
         self.servo.reset(np.zeros(2))  # allocate; the real reset happens below or in reset()
         self.force_bound = self._resolve_force_bound()
-        fcfg = [self.speed_limit * (1.0 + self.speed_tolerance), 1.0]
+        fcfg = [self.speed_limit * (1.0 + self.speed_tolerance), self._power]
         fcfg += list(np.broadcast_to(self.force_bound, (2,)))
         fcfg += list(self._jnt_range[0]) + list(self._jnt_range[1])
         fcfg += list(self._ctrl_range[0]) + list(self._ctrl_range[1])
+        fcfg += list(self._cmd_low) + list(self._cmd_half)  # the action map, apply_action()
         self._fcfg = np.array(fcfg, dtype=np.float64)
         if not getattr(self, "_needs_reset", True):
             self.servo.reset(self._measure(), self._command)
@@ -395,7 +423,14 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _bind_if_stale(self) -> None:
         """Re-bind if the servo (or its arrays), the force configuration or the record changed."""
-        if not all(map(operator.is_, self._binding(), self._bound)):
+        servo, (state, out, params, fcfg, record) = self.servo, self._bound
+        if (
+            servo.state is not state
+            or servo.out is not out
+            or servo.params is not params
+            or self._fcfg is not fcfg
+            or self.record_substeps is not record
+        ):
             self._bind()
 
     def _bind(self) -> None:
@@ -420,7 +455,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             kern.C_STATS: self._stats, kern.C_JACP: self._jacp, kern.C_REC: rec,
             kern.C_NOISE: self._noise, kern.C_SENSOR: self._sensordata,
             kern.C_WIDS: self._warning_ids, kern.C_GOAL: self._goal,
-            kern.C_ACTION: self._action, kern.C_OBS_LOW: space.low, kern.C_OBS_HIGH: space.high,
+            kern.C_ACTION: self._action, kern.C_ACT_IN: self._act_in, kern.C_OBS_LOW: space.low,
+            kern.C_OBS_HIGH: space.high,
             kern.C_OBS: self._obs, kern.C_PROXY: self._proxy,
         }  # fmt: skip
         for col, array in arrays.items():
@@ -433,6 +469,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         c[kern.C_NSUB], c[kern.C_LAW], c[kern.C_AXIS] = self.n_substeps, servo.law, servo.axis_norm
         c[kern.C_JOINT], c[kern.C_RECORD] = self.joint_space, self.record_substeps
         c[kern.C_SENSOR_ADR] = self._sensor_adr
+        c[kern.C_NOISY], c[kern.C_WARN0] = self._sensor_noise > 0.0, self._warnings0
         shapes = {
             kern.C_N: 2, kern.C_NSITE: m.nsite, kern.C_NJNT: m.njnt, kern.C_NQ: m.nq,
             kern.C_NV: m.nv, kern.C_NU: m.nu, kern.C_NIDX: len(self._idx),
@@ -443,6 +480,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         for col, value in shapes.items():
             c[col] = value
         self._bound = self._binding()
+        self._obs_ee = self._obs[0:2]
 
     def _warning_count(self) -> int:
         number = self._warning_number
@@ -592,8 +630,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._command[:] = p0  # in place, like the goal
         self._action[:] = self._to_action(p0)
         self.servo.reset(p0)
+        self._warnings0 = self._warning_count()
         self._bind()
-        self._ctx[kern.C_WARN0] = self._warning_count()
         self._needs_reset = False
         if self.render_mode == "human":
             self.render()
@@ -611,44 +649,32 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         """Hold the command given by ``action`` for ``n_substeps`` servo ticks."""
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
-        action = np.asarray(action, dtype=np.float64)
+        if type(action) is not np.ndarray or action.dtype.kind != "f":
+            action = np.asarray(action, dtype=np.float64)
         if action.shape != (2,):
             raise ValueError(f"action must have shape (2,), got {action.shape}")
-        # Scalar arithmetic: on two numbers it is several times cheaper than numpy calls.
-        a0, a1 = float(action[0]), float(action[1])
-        act, cmd = self._action, self._command  # updated in place: the kernel holds them
-        prev0, prev1 = float(act[0]), float(act[1])
-        invalid = not (math.isfinite(a0) and math.isfinite(a1))
-        if not invalid:  # else hold the last valid command
-            a0, a1 = min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)
-            act[0], act[1] = a0, a1
-            (lo0, lo1), (half0, half1) = self._cmd_low, self._cmd_half
-            cmd[0], cmd[1] = lo0 + (a0 + 1.0) * half0, lo1 + (a1 + 1.0) * half1
-        else:
-            a0, a1 = prev0, prev1
-
-        stats, obs, ctx = self._stats, self._obs, self._ctx
-        t0 = self.data.time
+        prev0, prev1 = self._action.tolist()
+        self._act_in[:] = action  # clipped, mapped and checked by the compiled step
         record = self.record_substeps
-        self._fcfg[kern.POWER] = self.power
-        noisy = self.sensor_noise > 0
-        if noisy:
-            self._noise[:] = self.np_random.normal(0.0, self.sensor_noise, self._noise.shape)
+        t0 = self.data.time if record else 0.0
+        if self._sensor_noise > 0.0:
+            self._noise[:] = self.np_random.normal(0.0, self._sensor_noise, self._noise.shape)
         self._bind_if_stale()
-        ctx[kern.C_NOISY] = noisy
         # The substep loop, one compiled call: at every physics tick the servo runs on the state
         # that mj_step1 has just computed (positions, velocities at time k), then mj_step2
         # applies its torques, resolves contacts and integrates to k + 1, then mj_step1.
         if self._fused:
-            kern.run_row(ctx)
+            kern.run_row(self._ctx)
         else:
             self._run_substeps_python()
+        obs = self._obs
         (speed_max, force_max, ratio_max, n_speed, n_force, n_limit, n_contact, contact_max,
-         unstable, n_done) = stats.tolist()  # fmt: skip
-        unstable = bool(unstable)
-        ee = obs[0:2].copy()  # obs[0:2] is the end-effector position (within its bounds)
-        g0, g1 = self._goal
-        dist = math.hypot(ee[0] - g0, ee[1] - g1)
+         unstable, n_done, invalid) = self._stats.tolist()  # fmt: skip
+        unstable, invalid = bool(unstable), bool(invalid)
+        a0, a1 = self._action.tolist()  # the previous action if this one was invalid
+        x, y = self._obs_ee.tolist()  # obs[0:2] is the end-effector position
+        g0, g1 = self._goal.tolist()
+        dist = math.hypot(x - g0, y - g1)
         reward_dist = -self.dist_weight * dist
         d0, d1 = a0 - prev0, a1 - prev1
         reward_rate = -self.action_rate_weight * (d0 * d0 + d1 * d1)
@@ -661,12 +687,12 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             "invalid_action": int(invalid),
         }
         info: dict[str, Any] = {
-            "ee_pos": ee,
+            "ee_pos": self._obs_ee.copy(),
             "ee_speed_max": speed_max,
             "force_max": force_max,
             "force_ratio_max": ratio_max,
             "contact_force_max": contact_max,
-            "command": cmd.copy(),
+            "command": self._command.copy(),
             "proxy": self._proxy.copy(),
             "goal": self._goal.copy(),
             "distance": dist,
@@ -702,6 +728,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         rec = self._rec if record else self._no_rec
         stats = self._stats
         stats[:] = 0.0
+        kern.apply_action(self._act_in, self._action, self._command, self._fcfg, stats, 2)
         for i in range(self.n_substeps):
             row = i if record else -1
             kern.substep(

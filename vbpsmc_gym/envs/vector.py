@@ -91,7 +91,6 @@ class VBPSMCArmVectorEnv(VectorEnv):
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._noise = np.zeros((self.num_envs, e0.n_substeps, 2))
-        self._cmd_low, self._cmd_half = np.array(e0._cmd_low), np.array(e0._cmd_half)
         # The arms' per-step arrays and context rows become rows of batched arrays, so that the
         # vector env reads and writes them without gathering (the single env updates them in
         # place), and one compiled call steps every arm from its row of the table.
@@ -100,13 +99,14 @@ class VBPSMCArmVectorEnv(VectorEnv):
         self._obs = np.zeros((n, e0._obs.shape[0]))
         self._cmd = np.zeros((n, 2))
         self._act = np.zeros((n, 2))
+        self._act_in = np.zeros((n, 2))
         self._goal = np.zeros((n, 2))
         self._proxy = np.zeros((n, 2))
         self._table = np.zeros((n, kern.N_CTX), dtype=np.int64)
         for i, env in enumerate(self.envs):
             env._stats, env._obs, env._command = self._stats[i], self._obs[i], self._cmd[i]
             env._action, env._goal, env._proxy = self._act[i], self._goal[i], self._proxy[i]
-            env._noise, env._ctx = self._noise[i], self._table[i]
+            env._act_in, env._noise, env._ctx = self._act_in[i], self._noise[i], self._table[i]
             env._bind()
         import numba
 
@@ -168,22 +168,14 @@ class VBPSMCArmVectorEnv(VectorEnv):
         if any(env._needs_reset for env in envs):  # an env that diverged and was not reset
             raise RuntimeError("call reset() before step()")
 
-        # Actions: the single env's scalar arithmetic, vectorised (identical IEEE operations).
+        # The compiled step clips, maps and checks every arm's action, as the single env's.
         prev = self._act.copy()
-        invalid = ~np.all(np.isfinite(actions), axis=1)
-        act = np.where(invalid[:, None], prev, np.clip(actions, -1.0, 1.0))
+        self._act_in[:] = actions
         e0 = envs[0]
-        cmd = self._cmd_low + (act + 1.0) * self._cmd_half
-        update = stepping & ~invalid
-        self._act[update] = act[update]
-        self._cmd[update] = cmd[update]
         for i, env in enumerate(envs):
-            env._fcfg[kern.POWER] = env.power
-            noisy = env.sensor_noise > 0 and stepping[i]
-            if noisy:
+            if env.sensor_noise > 0 and stepping[i]:  # drawn as the single env draws it
                 self._noise[i] = env.np_random.normal(0.0, env.sensor_noise, (e0.n_substeps, 2))
             env._bind_if_stale()
-            env._ctx[kern.C_NOISY] = noisy
         t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
         self._run(stepping, self._table)
 
@@ -200,7 +192,8 @@ class VBPSMCArmVectorEnv(VectorEnv):
             ]
         )
         reward_dist = -e0.dist_weight * dist
-        da = np.where(invalid[:, None], 0.0, act - prev)
+        invalid = stats[:, kern.INVALID] > 0
+        da = self._act - prev  # 0 where the action was invalid (the last one is held)
         reward_rate = -e0.action_rate_weight * (da[:, 0] * da[:, 0] + da[:, 1] * da[:, 1])
         rewards[stepping] = (reward_dist + reward_rate)[stepping]
         unstable = stats[:, kern.UNSTABLE] > 0
