@@ -113,3 +113,32 @@ def test_the_compiled_step_follows_replaced_servos_and_records() -> None:
     assert len(fast) == len(plain)
     for a, b in zip(fast, plain, strict=True):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("servo", ["pid", "vbpsmc"])
+@pytest.mark.parametrize("space", ["task", "joint"])
+def test_raw_mujoco_replaying_the_servos_torques_reproduces_the_env(servo: str, space: str) -> None:
+    """The env is MuJoCo plus the servo: nothing else acts on the physics.
+
+    The bench's "same trajectory" baseline relies on this: ``mujoco.rollout`` fed the torques
+    the servo applied at every tick reproduces the env's states bit for bit.
+    """
+    import mujoco
+    from mujoco import rollout
+
+    env = gym.make("VBPSMCArm-v0", servo=servo, space=space, record_substeps=True).unwrapped
+    env.reset(seed=4)
+    m, spec = env.model, mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.zeros(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, env.data, state0, spec)
+    rng = np.random.default_rng(2)
+    torques, states = [], []
+    for _ in range(30):
+        *_, info = env.step(rng.uniform(-1, 1, 2))
+        torques.append(info["substeps"]["torque"])
+        state = np.zeros_like(state0)
+        mujoco.mj_getState(m, env.data, state, spec)
+        states.append(state)
+    replayed, _ = rollout.rollout(m, mujoco.MjData(m), state0[None], np.concatenate(torques)[None])
+    ends = replayed[0, env.n_substeps - 1 :: env.n_substeps]
+    assert np.array_equal(ends, np.array(states))

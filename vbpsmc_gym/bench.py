@@ -8,6 +8,14 @@
 3. the native vector env of N = 1, 4, 16, 64 arms (time per arm and step) against MuJoCo's
    multithreaded ``mujoco.batch.Batch`` stepping the same N arms (``nstep=20``).
 
+Raw physics is timed twice. The issue's baseline steps the arm from its ``home`` keyframe with
+zero torque: the arm rests there, and MuJoCo's cost depends on the configuration (a resting
+arm at ``home`` is ~9% cheaper per step than the states an episode visits). The second
+baseline, ``same trajectory``, replays the env's own trajectory in raw MuJoCo: the torques the
+servo applied at every tick, recorded, then fed to ``mujoco.rollout`` from the same initial
+state (the replay reproduces the env's states bit for bit, which the tests check). Its ratio
+is what the servo and the environment add to the physics they run.
+
 Timings are the best of ``--repeats`` blocks of ``--steps`` calls each, which filters out
 scheduler noise; ``--json`` writes every row.
 """
@@ -22,6 +30,7 @@ from pathlib import Path
 import gymnasium as gym
 import mujoco
 import numpy as np
+from mujoco import rollout
 
 import vbpsmc_gym  # noqa: F401  (registers the env)
 from vbpsmc_gym.envs import VBPSMCArmEnv
@@ -36,16 +45,82 @@ def _best_time(fn, steps: int, repeats: int) -> float:
     return best
 
 
+STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+def _actions(n_envs: int | None = None) -> np.ndarray:
+    """50 random actions (per arm); the benchmark holds each for 25 env steps (0.5 s)."""
+    shape = (50, 2) if n_envs is None else (50, n_envs, 2)
+    return np.random.default_rng(0).uniform(-1, 1, shape).astype(np.float32)
+
+
+def _schedule(steps: int, n_envs: int | None = None) -> np.ndarray:
+    return _actions(n_envs)[(np.arange(steps) // 25) % 50]
+
+
+def record_trajectory(
+    envs: list[VBPSMCArmEnv], steps: int, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Run ``envs`` (with ``record_substeps``) on the schedule; their initial states and torques.
+
+    Returns:
+        Initial full-physics states ``(N, nstate)`` and the torque applied at every tick
+        ``(N, steps * n_substeps, nu)``, ready for ``mujoco.rollout``.
+    """
+    actions = _schedule(steps, len(envs))
+    states, controls = [], []
+    for i, env in enumerate(envs):
+        env.record_substeps = True
+        env.reset(seed=seed + i)
+        state = np.zeros(mujoco.mj_stateSize(env.model, STATE))
+        mujoco.mj_getState(env.model, env.data, state, STATE)
+        torques = []
+        for k in range(steps):
+            *_, info = env.step(actions[k, i])
+            torques.append(info["substeps"]["torque"])
+        states.append(state)
+        controls.append(np.concatenate(torques))
+    return np.array(states), np.array(controls)
+
+
+def replay(model: mujoco.MjModel, states: np.ndarray, controls: np.ndarray, threads: int = 1):
+    """A callable replaying the recorded trajectories in raw MuJoCo (``mujoco.rollout``)."""
+    datas = [mujoco.MjData(model) for _ in range(threads)]
+    n, k = controls.shape[:2]
+    out_state = np.zeros((n, k, states.shape[1]))
+    out_sensor = np.zeros((n, k, model.nsensordata))
+
+    def run() -> None:
+        rollout.rollout(model, datas if threads > 1 else datas[0], states, controls,
+                        state=out_state, sensordata=out_sensor)  # fmt: skip
+
+    return run
+
+
+def _best_of(fn, repeats: int) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def _row(t_env: float, t_raw: float, t_traj: float) -> dict[str, float]:
+    return {"env_step_us": t_env * 1e6, "raw_mj_step_us": t_raw * 1e6, "ratio": t_env / t_raw,
+            "raw_same_trajectory_us": t_traj * 1e6,
+            "ratio_same_trajectory": t_env / t_traj}  # fmt: skip
+
+
 def measure(
     servo: str, space: str, steps: int = 2000, repeats: int = 5, wrapped: bool = False
 ) -> dict[str, float]:
-    """Time one configuration; returns seconds per step and the ratio to raw physics."""
+    """Time one configuration; returns seconds per step and the ratios to raw physics."""
     env = gym.make("VBPSMCArm-v0", servo=servo, space=space) if wrapped else None
     base = env.unwrapped if env is not None else VBPSMCArmEnv(servo=servo, space=space)
     stepper = env if env is not None else base
     stepper.reset(seed=0)
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, (50, 2)).astype(np.float32)
+    actions = _actions()
 
     def run_env(n: int) -> None:
         for i in range(n):
@@ -66,14 +141,16 @@ def measure(
     run_raw(200)
     t_env = _best_time(run_env, steps, repeats)
     t_raw = _best_time(run_raw, steps, repeats)
-    return {"env_step_us": t_env * 1e6, "raw_mj_step_us": t_raw * 1e6, "ratio": t_env / t_raw}
+    states, controls = record_trajectory([VBPSMCArmEnv(servo=servo, space=space)], steps)
+    t_traj = _best_of(replay(model, states, controls), repeats) / steps
+    return _row(t_env, t_raw, t_traj)
 
 
 def measure_substeps(nsub: int, steps: int, repeats: int) -> dict[str, float]:
     """VB-PSMC in task space with ``nsub`` ticks per env step, against ``mj_step(nstep=nsub)``."""
     env = VBPSMCArmEnv(control_dt=nsub * 0.001)
     env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-1, 1, (50, 2)).astype(np.float32)
+    actions = _actions()
 
     def run_env(n: int) -> None:
         for i in range(n):
@@ -89,7 +166,9 @@ def measure_substeps(nsub: int, steps: int, repeats: int) -> dict[str, float]:
     run_env(100)
     run_raw(100)
     t_env, t_raw = _best_time(run_env, steps, repeats), _best_time(run_raw, steps, repeats)
-    return {"env_step_us": t_env * 1e6, "raw_mj_step_us": t_raw * 1e6, "ratio": t_env / t_raw}
+    states, controls = record_trajectory([VBPSMCArmEnv(control_dt=nsub * 0.001)], steps)
+    t_traj = _best_of(replay(env.model, states, controls), repeats) / steps
+    return _row(t_env, t_raw, t_traj)
 
 
 def measure_vector(n_envs: int, steps: int, repeats: int) -> dict[str, float]:
@@ -100,14 +179,14 @@ def measure_vector(n_envs: int, steps: int, repeats: int) -> dict[str, float]:
 
     venv = VBPSMCArmVectorEnv(n_envs)
     venv.reset(seed=0)
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, (50, n_envs, 2)).astype(np.float32)
+    actions = _actions(n_envs)
 
     def run_env(n: int) -> None:
         for i in range(n):
             venv.step(actions[(i // 25) % 50])
 
-    b = batch.Batch(venv.envs[0].model, nsim=n_envs)
+    model = venv.envs[0].model
+    b = batch.Batch(model, nsim=n_envs)
     b.reset(keyframe=0)
 
     def run_raw(n: int) -> None:
@@ -118,8 +197,17 @@ def measure_vector(n_envs: int, steps: int, repeats: int) -> dict[str, float]:
     run_raw(50)
     t_env = _best_time(run_env, steps, repeats) / n_envs
     t_raw = _best_time(run_raw, steps, repeats) / n_envs
+    # The same arms' trajectories (as single envs, without the time limit's resets) replayed
+    # by mujoco.rollout on as many threads as the vector env uses.
+    import numba
+
+    arms = [VBPSMCArmEnv() for _ in range(n_envs)]
+    states, controls = record_trajectory(arms, steps)
+    threads = min(n_envs, numba.config.NUMBA_NUM_THREADS)
+    t_traj = _best_of(replay(model, states, controls, threads), repeats) / steps / n_envs
     return {"env_step_us_per_arm": t_env * 1e6, "batch_step_us_per_arm": t_raw * 1e6,
-            "ratio": t_env / t_raw}  # fmt: skip
+            "ratio": t_env / t_raw, "raw_same_trajectory_us_per_arm": t_traj * 1e6,
+            "ratio_same_trajectory": t_env / t_traj}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -135,7 +223,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
 
     rows = []
-    print(f"{'servo':8} {'space':6} {'env':>8} {'env.step':>10} {'mj_step x20':>12} {'ratio':>6}")
+    print(f"{'servo':8} {'space':6} {'env':>5} {'env.step':>9} {'mj_step x20':>11} {'ratio':>6}"
+          f" {'same traj.':>10} {'ratio':>6}")  # fmt: skip
     for space in args.spaces:
         for servo in args.servos:
             for wrapped in (False, True):
@@ -144,24 +233,36 @@ def main(argv: list[str] | None = None) -> None:
                 rows.append({"table": "single", "servo": servo, "space": space, "env": label,
                              **r})  # fmt: skip
                 print(
-                    f"{servo:8} {space:6} {label:>8} {r['env_step_us']:8.1f}us "
-                    f"{r['raw_mj_step_us']:10.1f}us {r['ratio']:6.2f}"
+                    f"{servo:8} {space:6} {label:>5} {r['env_step_us']:7.1f}us "
+                    f"{r['raw_mj_step_us']:9.1f}us {r['ratio']:6.2f} "
+                    f"{r['raw_same_trajectory_us']:8.1f}us {r['ratio_same_trajectory']:6.2f}"
                 )
     print(
         "raw = VBPSMCArmEnv.step; make = gym.make(...) with Gymnasium's TimeLimit, "
-        "OrderEnforcing and PassiveEnvChecker wrappers."
+        "OrderEnforcing and PassiveEnvChecker wrappers.\nmj_step x20: from the home keyframe; "
+        "same traj.: mujoco.rollout replaying the env's own trajectory (its torques)."
     )
-    print(f"\n{'substeps':>8} {'env.step':>10} {'mj_step xN':>11} {'ratio':>6}  (vbpsmc, task)")
+    print(f"\n{'substeps':>8} {'env.step':>9} {'mj_step xN':>10} {'ratio':>6} {'same traj.':>10}"
+          f" {'ratio':>6}  (vbpsmc, task)")  # fmt: skip
     for nsub in args.substeps:
         r = measure_substeps(nsub, args.steps, args.repeats)
         rows.append({"table": "substeps", "substeps": nsub, **r})
-        print(f"{nsub:8d} {r['env_step_us']:8.1f}us {r['raw_mj_step_us']:9.1f}us {r['ratio']:6.2f}")
-    print(f"\n{'N arms':>6} {'vector env':>12} {'Batch x20':>11} {'ratio':>6}  (per arm and step)")
+        print(f"{nsub:8d} {r['env_step_us']:7.1f}us {r['raw_mj_step_us']:8.1f}us "
+              f"{r['ratio']:6.2f} {r['raw_same_trajectory_us']:8.1f}us "
+              f"{r['ratio_same_trajectory']:6.2f}")  # fmt: skip
+    print(f"\n{'N arms':>6} {'vector env':>11} {'Batch x20':>10} {'ratio':>6} {'same traj.':>10}"
+          f" {'ratio':>6}  (per arm and step)")  # fmt: skip
     for n_envs in args.num_envs:
         r = measure_vector(n_envs, max(20, args.steps // n_envs), args.repeats)
         rows.append({"table": "vector", "num_envs": n_envs, **r})
-        print(f"{n_envs:6d} {r['env_step_us_per_arm']:10.1f}us "
-              f"{r['batch_step_us_per_arm']:9.1f}us {r['ratio']:6.2f}")  # fmt: skip
+        print(f"{n_envs:6d} {r['env_step_us_per_arm']:9.1f}us "
+              f"{r['batch_step_us_per_arm']:8.1f}us {r['ratio']:6.2f} "
+              f"{r['raw_same_trajectory_us_per_arm']:8.1f}us "
+              f"{r['ratio_same_trajectory']:6.2f}")  # fmt: skip
+    print(
+        "Batch x20: mujoco.batch.Batch from the home keyframe on all cores; same traj.: "
+        "mujoco.rollout of the arms' trajectories on as many threads as the vector env."
+    )
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=2))
 

@@ -242,6 +242,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         # servo's arrays, the force configuration or record_substeps changed.
         self._ctx = np.zeros(kern.N_CTX, dtype=np.int64)
         self._bound: tuple[Any, ...] = (None,) * 5
+        self._held: dict[int, np.ndarray] = {}  # the row (-1) and each address's array
         self._warnings0 = 0  # MuJoCo's divergence warnings at reset
 
     # Hooks for abnormal events (vbpsmc_gym.faults); reset() restores both. They are
@@ -459,10 +460,15 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             kern.C_OBS_HIGH: space.high,
             kern.C_OBS: self._obs, kern.C_PROXY: self._proxy,
         }  # fmt: skip
+        if self._held.get(-1) is not c:  # a new row (a vector env's): every address anew
+            self._held = {-1: c}
+        held = self._held
         for col, array in arrays.items():
-            if not (array.flags.c_contiguous and array.dtype in (np.float64, np.int64)):
-                raise RuntimeError("internal: arrays passed by address must be C-contiguous")
-            c[col] = array.ctypes.data
+            if held.get(col) is not array:  # only new arrays: .ctypes costs ~1 us each
+                if not (array.flags.c_contiguous and array.dtype in (np.float64, np.int64)):
+                    raise RuntimeError("internal: arrays passed by address must be C-contiguous")
+                c[col] = array.ctypes.data
+                held[col] = array
         c[kern.C_WARN] = warn.ctypes.data
         c[kern.C_FN1], c[kern.C_FN2] = _mjcall.STEP1, _mjcall.STEP2
         c[kern.C_M], c[kern.C_D] = m._address, d._address
