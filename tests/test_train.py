@@ -104,3 +104,24 @@ def test_train_then_evaluate(tmp_path: Path) -> None:
         eps = list(csv.DictReader(fh))
     assert sorted({r["servo"] for r in eps}) == ["pid", "vbpsmc"] and len(eps) == 4
     assert (out / "summary.csv").is_file() and (out / "report.md").is_file()
+
+
+@pytest.mark.slow
+def test_native_and_dummy_vec_envs_train_the_same_policy(tmp_path: Path) -> None:
+    """train/ppo.py's default (native vector env) and SB3's DummyVecEnv: the same bits."""
+    import zipfile
+
+    weights = []
+    for vec_env in ("native", "dummy"):
+        out = tmp_path / vec_env
+        _run(
+            [str(ROOT / "train" / "ppo.py"), "--seed", "1", "--total-timesteps", "1024",
+             "--n-envs", "4", "--eval-freq", "100000", "--no-progress-bar", "--vec-env",
+             vec_env, "--out", str(out)],
+            cwd=tmp_path,
+        )  # fmt: skip
+        run = out / "VBPSMCArm-v0__vbpsmc__1"
+        with zipfile.ZipFile(run / "model.zip") as f:
+            weights.append(f.read("policy.pth"))
+        weights.append((run / "metrics.csv").read_text())
+    assert weights[0] == weights[2] and weights[1] == weights[3]

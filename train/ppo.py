@@ -70,9 +70,10 @@ class Args:
     """Save a checkpoint every this many environment steps."""
     progress_bar: bool = True
     """Show SB3's progress bar."""
-    vec_env: str = "dummy"
-    """dummy (envs one after the other in this process), subproc (one process per env), or
-    native (vbpsmc-gym's vector env: all arms in one compiled, multithreaded call)."""
+    vec_env: str = "native"
+    """native (vbpsmc-gym's vector env: all arms in one compiled, multithreaded call), dummy
+    (SB3's DummyVecEnv: envs one after the other in this process) or subproc (one process per
+    env). native and dummy train bit-identical policies; native spends less time in the env."""
 
 
 def _field_docs(cls: type) -> dict[str, str]:

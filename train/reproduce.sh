@@ -7,7 +7,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 RUNS=${1:-runs}
-export OMP_NUM_THREADS=1 MUJOCO_GL=egl
+# One thread per run (torch and the vector env), since two runs share the 2 cores.
+export OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 MUJOCO_GL=egl
 jobs=()
 for servo in pid psmc vbpsmc; do
   for seed in 0 1 2; do
