@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import vbpsmc_gym  # noqa: F401
+import vbpsmc_gym
 from vbpsmc_gym.envs import _mjcall
 from vbpsmc_gym.faults import apply_faults
 
@@ -142,3 +142,25 @@ def test_raw_mujoco_replaying_the_servos_torques_reproduces_the_env(servo: str, 
     replayed, _ = rollout.rollout(m, mujoco.MjData(m), state0[None], np.concatenate(torques)[None])
     ends = replayed[0, env.n_substeps - 1 :: env.n_substeps]
     assert np.array_equal(ends, np.array(states))
+
+
+def test_mujoco_timers_switch_off_without_changing_the_simulation() -> None:
+    import mujoco
+
+    stage = int(mujoco.mjtTimer.mjTIMER_STEP)
+    runs = {}
+    try:
+        for enabled in (True, False):
+            assert vbpsmc_gym.set_mujoco_timers(enabled) is True  # they were on
+            env = gym.make("VBPSMCArm-v0", record_substeps=True).unwrapped
+            env.reset(seed=6)
+            env.data.timer[stage].duration = 0.0
+            out = [env.step(np.array([0.4, -0.6]))[0] for _ in range(10)]
+            out.append(env.data.qpos.copy())
+            mujoco.mj_step(env.model, env.data)  # the raw bindings are affected as well
+            runs[enabled] = (out, env.data.timer[stage].duration)
+    finally:
+        vbpsmc_gym.set_mujoco_timers(True)
+    assert runs[True][1] > 0.0 and runs[False][1] == 0.0
+    for a, b in zip(runs[True][0], runs[False][0], strict=True):
+        assert np.array_equal(a, b)

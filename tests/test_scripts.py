@@ -13,8 +13,12 @@ def test_bench_writes_every_table(tmp_path: Path) -> None:
     bench.main(["--steps", "20", "--repeats", "1", "--servos", "vbpsmc", "--spaces", "task",
                 "--substeps", "10", "--num-envs", "2", "--json", str(out)])  # fmt: skip
     rows = json.loads(out.read_text())
-    assert {r["table"] for r in rows} == {"single", "substeps", "vector"}
-    assert all(r["ratio"] > 0 for r in rows)
+    assert {r["table"] for r in rows} == {"single", "substeps", "vector", "no_timers"}
+    assert all(r["ratio"] > 0 and r["ratio_same_trajectory"] > 0 for r in rows)
+    # the timers were switched back on
+    import vbpsmc_gym
+
+    assert vbpsmc_gym.set_mujoco_timers(True) is True
 
 
 def test_demo_rollout_reports_the_servos_bounds() -> None:

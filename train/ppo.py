@@ -34,7 +34,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback,
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
 
-import vbpsmc_gym  # noqa: F401  (registers VBPSMCArm-v0)
+import vbpsmc_gym  # registers VBPSMCArm-v0
 from vbpsmc_gym.servos import SERVOS
 
 HERE = Path(__file__).resolve().parent
@@ -70,6 +70,9 @@ class Args:
     """Save a checkpoint every this many environment steps."""
     progress_bar: bool = True
     """Show SB3's progress bar."""
+    mujoco_timers: bool = False
+    """Keep MuJoCo's profiling timers (mjData.timer). Off (the default) makes the physics about
+    1.5x faster and changes no result (vbpsmc_gym.set_mujoco_timers)."""
     vec_env: str = "native"
     """native (vbpsmc-gym's vector env: all arms in one compiled, multithreaded call), dummy
     (SB3's DummyVecEnv: envs one after the other in this process) or subproc (one process per
@@ -211,6 +214,7 @@ def run_name(args: Args) -> str:
 def main(argv: list[str] | None = None) -> Path:
     """Train, evaluate periodically, save everything; returns the run folder."""
     args = parse_args(argv)
+    vbpsmc_gym.set_mujoco_timers(args.mujoco_timers)  # this process (subproc workers keep them)
     hp = load_hyperparams(args.hyperparams, args.env_id)
     n_envs = args.n_envs or int(hp.pop("n_envs", 8))
     hp.pop("n_envs", None)

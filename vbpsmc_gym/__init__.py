@@ -27,4 +27,16 @@ if ENV_ID not in registry:
         max_episode_steps=MAX_EPISODE_STEPS,
     )
 
-__all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "__version__"]
+
+def set_mujoco_timers(enabled: bool) -> bool:
+    """Switch MuJoCo's profiling timers (``mjData.timer``) on or off, process-wide.
+
+    Off makes this arm's physics about 1.5x faster, bit-identically; see
+    :func:`vbpsmc_gym.envs._mjcall.set_mujoco_timers`. Returns whether they were on.
+    """
+    from vbpsmc_gym.envs._mjcall import set_mujoco_timers as switch
+
+    return switch(enabled)
+
+
+__all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "__version__", "set_mujoco_timers"]

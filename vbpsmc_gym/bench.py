@@ -32,7 +32,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-import vbpsmc_gym  # noqa: F401  (registers the env)
+from vbpsmc_gym import set_mujoco_timers  # (the import registers the env)
 from vbpsmc_gym.envs import VBPSMCArmEnv
 
 
@@ -263,6 +263,21 @@ def main(argv: list[str] | None = None) -> None:
         "Batch x20: mujoco.batch.Batch from the home keyframe on all cores; same traj.: "
         "mujoco.rollout of the arms' trajectories on as many threads as the vector env."
     )
+    # MuJoCo's profiling timers cost the same in the env and in raw physics; without them both
+    # get faster by the same absolute amount (see vbpsmc_gym.set_mujoco_timers).
+    print(f"\nWithout MuJoCo's profiling timers (vbpsmc_gym.set_mujoco_timers(False), raw "
+          f"physics likewise):\n{'space':6} {'env.step':>9} {'mj_step x20':>11} {'ratio':>6} "
+          f"{'same traj.':>10} {'ratio':>6}  (vbpsmc)")  # fmt: skip
+    was_on = set_mujoco_timers(False)
+    try:
+        for space in args.spaces:
+            r = measure("vbpsmc", space, args.steps, args.repeats)
+            rows.append({"table": "no_timers", "servo": "vbpsmc", "space": space, **r})
+            print(f"{space:6} {r['env_step_us']:7.1f}us {r['raw_mj_step_us']:9.1f}us "
+                  f"{r['ratio']:6.2f} {r['raw_same_trajectory_us']:8.1f}us "
+                  f"{r['ratio_same_trajectory']:6.2f}")  # fmt: skip
+    finally:
+        set_mujoco_timers(was_on)
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=2))
 

@@ -45,6 +45,37 @@ def function_address(name: str) -> int:
 STEP1 = function_address("mj_step1")
 STEP2 = function_address("mj_step2")
 
+# MuJoCo's global timer callback. MuJoCo calls it around every stage of mj_step (about 30
+# times per step) to fill mjData.timer; the Python bindings install one that reads the clock.
+_TIMER = None if _LIB is None else ctypes.c_void_p.in_dll(_LIB, "mjcb_time")
+_BINDINGS_TIMER = None if _TIMER is None else _TIMER.value
+
+
+def set_mujoco_timers(enabled: bool) -> bool:
+    """Switch MuJoCo's profiling timers on or off for the whole process.
+
+    MuJoCo's Python bindings install a clock as ``mjcb_time``, which MuJoCo reads about 30
+    times per ``mj_step`` to fill ``mjData.timer``. For a model as small as the arm that clock
+    is a third of the physics' cost (``make bench`` measures both). Off sets ``mjcb_time`` to
+    NULL: MuJoCo then skips the timing (``data.timer`` stays 0, also for a callback installed
+    with ``mujoco.set_mjcb_time``) and nothing else changes, the simulation is bit-identical.
+    On restores the callback found when this module was imported.
+
+    Args:
+        enabled: Whether MuJoCo times its stages.
+
+    Returns:
+        Whether the timers were on before the call.
+
+    Raises:
+        RuntimeError: If MuJoCo's C library could not be located.
+    """
+    if _TIMER is None:  # pragma: no cover - only where the wheel's layout differs
+        raise RuntimeError("MuJoCo's C library was not found; its timers cannot be switched")
+    was_on = _TIMER.value is not None
+    _TIMER.value = _BINDINGS_TIMER if enabled else None
+    return was_on
+
 
 @intrinsic
 def call_model_data(typingctx, fn, m, d):  # pragma: no cover - compiled
