@@ -21,6 +21,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
+from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs.vector import VBPSMCArmVectorEnv
 
 #: The per-step info entries passed on to SB3 (callbacks and Monitor read them).
@@ -69,24 +70,44 @@ class SB3VecEnv(VecEnv):
         self._actions = np.asarray(actions)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
-        """Step all envs; ended episodes are reset at once (SB3 convention)."""
-        obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
-        dones = terminated | truncated
-        step_info = info.get("final_info", info) if dones.any() else info
-        infos: list[dict[str, Any]] = []
-        viol = step_info["violations"]
+        """Step all envs; ended episodes are reset at once (SB3 convention).
+
+        Builds SB3's per-env info dicts straight from the vector env's arrays (its Gymnasium
+        ``info`` is not needed here).
+        """
+        venv = self.venv
+        r = venv._advance(self._actions)
+        obs, rewards = r.obs, r.rewards
+        dones = r.terminated | r.truncated
+        stats = r.stats
+        columns = {
+            "cost": r.cost.tolist(),
+            "ee_speed_max": stats[:, kern.SPEED_MAX].tolist(),
+            "force_max": stats[:, kern.FORCE_MAX].tolist(),
+            "distance": r.dist.tolist(),
+            "is_success": (r.dist < venv.envs[0].goal_tolerance).tolist(),
+            "sim_unstable": (stats[:, kern.UNSTABLE] > 0).tolist(),
+        }
+        counts = stats[:, [kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT, kern.INVALID]]
+        violations = counts.astype(np.int64).tolist()
+        infos = [
+            {**dict(zip(INFO_KEYS, values, strict=True)),
+             "violations": dict(zip(VIOLATION_KEYS, v, strict=True))}
+            for *values, v in zip(*(columns[k] for k in INFO_KEYS), violations, strict=True)
+        ]  # fmt: skip
+        rewards_list = rewards.tolist()
         for i in range(self.num_envs):
-            d = {k: step_info[k][i].item() for k in INFO_KEYS}
-            d["violations"] = {k: int(viol[k][i]) for k in VIOLATION_KEYS}
-            self._returns[i] += float(rewards[i])
+            self._returns[i] += rewards_list[i]
             self._lengths[i] += 1
-            if dones[i]:
-                d["terminal_observation"] = info["final_obs"][i]
-                d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        if dones.any():
+            final_obs, _ = venv._reset_done(dones, obs)
+            for i in np.flatnonzero(dones):
+                d = infos[i]
+                d["terminal_observation"] = final_obs[i]
+                d["TimeLimit.truncated"] = bool(r.truncated[i] and not r.terminated[i])
                 d["episode"] = {"r": round(self._returns[i], 6), "l": self._lengths[i],
                                 "t": round(time.time() - self._start, 6)}  # fmt: skip
                 self._returns[i], self._lengths[i] = 0.0, 0
-            infos.append(d)
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:

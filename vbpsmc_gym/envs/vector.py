@@ -16,7 +16,7 @@ When to use it: many arms in one process (RL with a large batch, parameter sweep
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -38,6 +38,23 @@ def _run_batch(active, table):  # pragma: no cover - compiled
 # (waking the thread pool would cost more than it saves).
 run_batch_parallel = njit(cache=True, parallel=True)(_run_batch)
 run_batch_serial = njit(cache=True)(_run_batch)
+
+
+class _Advance(NamedTuple):
+    """One step of every arm before any ``info`` is built (rows: arms)."""
+
+    obs: np.ndarray
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    stepping: np.ndarray  # False: the arm was reset instead (NEXT_STEP autoreset)
+    stats: np.ndarray  # the step statistics (_kernels' columns), 0 where not stepping
+    dist: np.ndarray
+    reward_dist: np.ndarray
+    reward_rate: np.ndarray
+    cost: np.ndarray
+    reset_infos: dict[int, dict[str, Any]]
+    t0: np.ndarray | None  # the arms' times before the step, where substeps are recorded
 
 
 class VBPSMCArmVectorEnv(VectorEnv):
@@ -147,10 +164,8 @@ class VBPSMCArmVectorEnv(VectorEnv):
         self._check_uniform()
         return obs, infos
 
-    def step(
-        self, actions: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Step every arm; arms whose episode ended last step are reset instead (NEXT_STEP)."""
+    def _advance(self, actions: np.ndarray) -> _Advance:
+        """Reset the arms due for a NEXT_STEP autoreset, step the others; no ``info`` yet."""
         actions = np.asarray(actions, dtype=np.float64)
         if actions.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
@@ -159,10 +174,9 @@ class VBPSMCArmVectorEnv(VectorEnv):
         rewards = np.zeros(n)
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
-        resetting = self._autoreset.copy()
-        stepping = ~resetting
+        stepping = ~self._autoreset
         reset_infos: dict[int, dict[str, Any]] = {}
-        for i in np.flatnonzero(resetting):
+        for i in np.flatnonzero(self._autoreset):
             obs[i], reset_infos[i] = self._reset_env(int(i), None, None)
         envs = self.envs
         if any(env._needs_reset for env in envs):  # an env that diverged and was not reset
@@ -179,20 +193,19 @@ class VBPSMCArmVectorEnv(VectorEnv):
         t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
         self._run(stepping, self._table)
 
-        stats = self._stats
-        step_obs = self._obs
-        obs[stepping] = step_obs[stepping]
-        goals = self._goal.copy()
-        ee = step_obs[:, 0:2]
+        # Statistics of the arms that stepped; for those reset instead every entry is 0 (and
+        # masked out of the info, as in SyncVectorEnv).
+        stats = np.where(stepping[:, None], self._stats, 0.0)
+        obs[stepping] = self._obs[stepping]
+        ee = self._obs[:, 0:2]
         # math.hypot, as the single env (numpy's hypot may differ in the last bit).
         dist = np.array(
             [
                 math.hypot(x - gx, y - gy)
-                for (x, y), (gx, gy) in zip(ee.tolist(), goals.tolist(), strict=True)
+                for (x, y), (gx, gy) in zip(ee.tolist(), self._goal.tolist(), strict=True)
             ]
         )
         reward_dist = -e0.dist_weight * dist
-        invalid = stats[:, kern.INVALID] > 0
         da = self._act - prev  # 0 where the action was invalid (the last one is held)
         reward_rate = -e0.action_rate_weight * (da[:, 0] * da[:, 0] + da[:, 1] * da[:, 1])
         rewards[stepping] = (reward_dist + reward_rate)[stepping]
@@ -200,15 +213,31 @@ class VBPSMCArmVectorEnv(VectorEnv):
         terminated[stepping] = unstable[stepping]
         self._elapsed[stepping] += 1
         truncated[stepping] = self._elapsed[stepping] >= self.max_episode_steps
-        for i in np.flatnonzero(stepping & unstable):
+        for i in np.flatnonzero(unstable):
             envs[i]._needs_reset = True
+        counts = stats[:, [kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT]]
+        invalid = stats[:, kern.INVALID] > 0
+        cost = np.where(np.any(counts > 0, axis=1) | invalid, 1.0, 0.0)
+        return _Advance(obs, rewards, terminated, truncated, stepping, stats, dist, reward_dist,
+                        reward_rate, cost, reset_infos, t0)  # fmt: skip
 
-        mask = stepping.copy()
-        # Columns of one copy of the statistics (rows of the transpose); for arms that were
-        # reset instead of stepped every entry is 0 and masked out, as in SyncVectorEnv.
-        cols = np.where(mask[:, None], stats, 0.0).T.copy()
-        counts = cols[[kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT]]
-        cost = np.where(np.any(counts > 0, axis=0) | invalid, 1.0, 0.0)
+    def _reset_done(self, done: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, dict]:
+        """Reset the arms in ``done`` now (SAME_STEP): their final observations, reset infos."""
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        infos: dict[str, Any] = {}
+        for i in np.flatnonzero(done):
+            final_obs[i] = obs[i].copy()
+            obs[i], reset_info = self._reset_env(int(i), None, None)
+            infos = self._add_info(infos, reset_info, int(i))
+        return final_obs, infos
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every arm; arms whose episode ended last step are reset instead (NEXT_STEP)."""
+        r = self._advance(actions)
+        e0, mask = self.envs[0], r.stepping
+        cols = r.stats.T.copy()  # one copy of the statistics, a row per entry
         if mask.all():
 
             def masked(values: np.ndarray) -> np.ndarray:
@@ -221,57 +250,52 @@ class VBPSMCArmVectorEnv(VectorEnv):
                 out[mask] = values[mask]
                 return out
 
-        ints = cols[[kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT]].astype(np.int64)
+        ints = cols[[kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT, kern.INVALID]]
+        ints = ints.astype(np.int64)
         violations = {
             "speed": ints[0],
             "force": ints[1],
             "joint_limit": ints[2],
             "contact": ints[3],
-            "invalid_action": masked(invalid.astype(np.int64)),
+            "invalid_action": ints[4],
         }
         infos: dict[str, Any] = {
-            "ee_pos": masked(ee.copy()),
+            "ee_pos": masked(self._obs[:, 0:2].copy()),
             "ee_speed_max": cols[kern.SPEED_MAX],
             "force_max": cols[kern.FORCE_MAX],
             "force_ratio_max": cols[kern.FORCE_RATIO_MAX],
             "contact_force_max": cols[kern.CONTACT_MAX],
             "command": masked(self._cmd.copy()),
             "proxy": masked(self._proxy.copy()),
-            "goal": masked(goals),
-            "distance": masked(dist),
-            "reward_dist": masked(reward_dist),
-            "reward_action_rate": masked(reward_rate),
-            "cost": masked(cost),
+            "goal": masked(self._goal.copy()),
+            "distance": masked(r.dist),
+            "reward_dist": masked(r.reward_dist),
+            "reward_action_rate": masked(r.reward_rate),
+            "cost": r.cost,
             "violations": {**violations, **{f"_{k}": mask.copy() for k in violations}},
-            "invalid_action": masked(invalid),
-            "sim_unstable": masked(unstable),
-            "is_success": masked(dist < e0.goal_tolerance),
+            "invalid_action": ints[4] > 0,
+            "sim_unstable": cols[kern.UNSTABLE] > 0,
+            "is_success": masked(r.dist < e0.goal_tolerance),
         }
         if e0.record_substeps:
-            infos["substeps"] = self._substeps(t0, mask)
+            infos["substeps"] = self._substeps(r.t0, mask)
         for key in list(infos):
             infos[f"_{key}"] = mask.copy()
         if not mask.any():  # every arm was reset: only the reset infos, as SyncVectorEnv
             infos = {}
-        for i, info in reset_infos.items():
+        for i, info in r.reset_infos.items():
             infos = self._add_info(infos, info, i)
 
-        done = terminated | truncated
+        obs, done = r.obs, r.terminated | r.truncated
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and done.any():
             # Gymnasium's SAME_STEP: the final observation and info of the ended episodes go
             # to info["final_obs"] / info["final_info"], the reset ones take their place.
-            final_obs = np.full(n, None, dtype=object)
-            step_infos = infos
-            infos = {}
-            for i in np.flatnonzero(done):
-                final_obs[i] = obs[i].copy()
-                obs[i], reset_info = self._reset_env(int(i), None, None)
-                infos = self._add_info(infos, reset_info, int(i))
-            infos.update({"final_obs": final_obs, "_final_obs": done.copy(),
-                          "final_info": step_infos, "_final_info": done.copy()})  # fmt: skip
+            final_obs, reset_infos = self._reset_done(done, obs)
+            infos = {**reset_infos, "final_obs": final_obs, "_final_obs": done.copy(),
+                     "final_info": infos, "_final_info": done.copy()}  # fmt: skip
         elif self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
             self._autoreset = done
-        return obs, rewards, terminated, truncated, infos
+        return obs, r.rewards, r.terminated, r.truncated, infos
 
     def _substeps(self, t0: np.ndarray | None, mask: np.ndarray) -> dict[str, Any]:
         e0 = self.envs[0]
