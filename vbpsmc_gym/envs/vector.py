@@ -27,17 +27,54 @@ from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs.arm import VBPSMCArmEnv
 
 
-def _run_batch(active, table):  # pragma: no cover - compiled
+@njit(cache=True, parallel=True)
+def run_batch_parallel(active, table):  # pragma: no cover - compiled
     """Step every active env (one per thread) with the single env's compiled step."""
-    for e in prange(table.shape[0]):  # a plain range where compiled without parallel=True
+    for e in prange(table.shape[0]):
         if active[e]:
             kern.run_row(table[e])
 
 
-# One thread per arm where there are several arms and cores; a single arm runs serially
-# (waking the thread pool would cost more than it saves).
-run_batch_parallel = njit(cache=True, parallel=True)(_run_batch)
-run_batch_serial = njit(cache=True)(_run_batch)
+# The same loop without threads, for a single arm (waking the thread pool would cost more than
+# it saves). A function of its own: numba's disk cache keys on the function, not its flags, so
+# one Python function compiled twice would load one version for both.
+@njit(cache=True)
+def run_batch_serial(active, table):  # pragma: no cover - compiled
+    """Step every active env, one after the other."""
+    for e in range(table.shape[0]):
+        if active[e]:
+            kern.run_row(table[e])
+
+
+@njit(cache=True)
+def _finish(  # pragma: no cover - compiled
+    stepping, step_stats, act, prev, dist, dist_weight, rate_weight, elapsed, max_steps
+):  # fmt: skip
+    """Rewards, terminations and costs of a batch step: the single env's arithmetic per arm.
+
+    Arms not stepping (reset instead) get zeros; ``elapsed`` advances for the others.
+    """
+    n = stepping.shape[0]
+    stats = np.zeros_like(step_stats)
+    rewards, reward_dist, reward_rate = np.zeros(n), np.zeros(n), np.zeros(n)
+    terminated, truncated = np.zeros(n, np.bool_), np.zeros(n, np.bool_)
+    cost = np.zeros(n)
+    for e in range(n):
+        reward_dist[e] = -dist_weight * dist[e]
+        d0, d1 = act[e, 0] - prev[e, 0], act[e, 1] - prev[e, 1]  # 0 if the action was invalid
+        reward_rate[e] = -rate_weight * (d0 * d0 + d1 * d1)
+        if not stepping[e]:
+            continue
+        stats[e] = step_stats[e]
+        rewards[e] = reward_dist[e] + reward_rate[e]
+        terminated[e] = stats[e, kern.UNSTABLE] > 0
+        elapsed[e] += 1
+        truncated[e] = elapsed[e] >= max_steps
+        violated = stats[e, kern.INVALID] > 0
+        for k in (kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT):
+            violated = violated or stats[e, k] > 0
+        cost[e] = 1.0 if violated else 0.0
+    return stats, rewards, reward_dist, reward_rate, terminated, truncated, cost
 
 
 class _Advance(NamedTuple):
@@ -169,15 +206,10 @@ class VBPSMCArmVectorEnv(VectorEnv):
         actions = np.asarray(actions, dtype=np.float64)
         if actions.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
-        n = self.num_envs
-        obs = np.zeros(self.observation_space.shape)
-        rewards = np.zeros(n)
-        terminated = np.zeros(n, dtype=bool)
-        truncated = np.zeros(n, dtype=bool)
         stepping = ~self._autoreset
         reset_infos: dict[int, dict[str, Any]] = {}
         for i in np.flatnonzero(self._autoreset):
-            obs[i], reset_infos[i] = self._reset_env(int(i), None, None)
+            _, reset_infos[i] = self._reset_env(int(i), None, None)  # its obs: its row of _obs
         envs = self.envs
         if any(env._needs_reset for env in envs):  # an env that diverged and was not reset
             raise RuntimeError("call reset() before step()")
@@ -193,31 +225,23 @@ class VBPSMCArmVectorEnv(VectorEnv):
         t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
         self._run(stepping, self._table)
 
-        # Statistics of the arms that stepped; for those reset instead every entry is 0 (and
-        # masked out of the info, as in SyncVectorEnv).
-        stats = np.where(stepping[:, None], self._stats, 0.0)
-        obs[stepping] = self._obs[stepping]
-        ee = self._obs[:, 0:2]
         # math.hypot, as the single env (numpy's hypot may differ in the last bit).
         dist = np.array(
             [
                 math.hypot(x - gx, y - gy)
-                for (x, y), (gx, gy) in zip(ee.tolist(), self._goal.tolist(), strict=True)
+                for (x, y), (gx, gy) in zip(self._obs[:, 0:2].tolist(), self._goal.tolist(),
+                                            strict=True)
             ]
-        )
-        reward_dist = -e0.dist_weight * dist
-        da = self._act - prev  # 0 where the action was invalid (the last one is held)
-        reward_rate = -e0.action_rate_weight * (da[:, 0] * da[:, 0] + da[:, 1] * da[:, 1])
-        rewards[stepping] = (reward_dist + reward_rate)[stepping]
-        unstable = stats[:, kern.UNSTABLE] > 0
-        terminated[stepping] = unstable[stepping]
-        self._elapsed[stepping] += 1
-        truncated[stepping] = self._elapsed[stepping] >= self.max_episode_steps
-        for i in np.flatnonzero(unstable):
+        )  # fmt: skip
+        # Statistics of the arms that stepped; for those reset instead every entry is 0 (and
+        # masked out of the info, as in SyncVectorEnv).
+        stats, rewards, reward_dist, reward_rate, terminated, truncated, cost = _finish(
+            stepping, self._stats, self._act, prev, dist, e0.dist_weight, e0.action_rate_weight,
+            self._elapsed, self.max_episode_steps,
+        )  # fmt: skip
+        for i in np.flatnonzero(terminated):  # diverged: the arm must be reset
             envs[i]._needs_reset = True
-        counts = stats[:, [kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT]]
-        invalid = stats[:, kern.INVALID] > 0
-        cost = np.where(np.any(counts > 0, axis=1) | invalid, 1.0, 0.0)
+        obs = self._obs.copy()
         return _Advance(obs, rewards, terminated, truncated, stepping, stats, dist, reward_dist,
                         reward_rate, cost, reset_infos, t0)  # fmt: skip
 
@@ -237,21 +261,21 @@ class VBPSMCArmVectorEnv(VectorEnv):
         """Step every arm; arms whose episode ended last step are reset instead (NEXT_STEP)."""
         r = self._advance(actions)
         e0, mask = self.envs[0], r.stepping
+        # Gymnasium's "_key" entries: which arms have the key. One read-only array serves them
+        # all (a copy per key cost more than the rest of the info).
+        present = mask.copy()
+        present.flags.writeable = False
         cols = r.stats.T.copy()  # one copy of the statistics, a row per entry
-        if mask.all():
-
-            def masked(values: np.ndarray) -> np.ndarray:
-                return values
-
-        else:
-
-            def masked(values: np.ndarray) -> np.ndarray:
-                out = np.zeros_like(values)
-                out[mask] = values[mask]
-                return out
-
         ints = cols[[kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT, kern.INVALID]]
         ints = ints.astype(np.int64)
+        # The arms' 2-vectors in one copy; r's arrays are this step's own.
+        vec = np.stack([self._obs[:, 0:2], self._cmd, self._proxy, self._goal])
+        success = r.dist < e0.goal_tolerance
+        if not mask.all():  # zeros for the arms that were reset instead, as SyncVectorEnv
+            off = ~mask
+            vec[:, off] = 0.0
+            for values in (r.dist, r.reward_dist, r.reward_rate, success):
+                values[off] = 0
         violations = {
             "speed": ints[0],
             "force": ints[1],
@@ -260,27 +284,27 @@ class VBPSMCArmVectorEnv(VectorEnv):
             "invalid_action": ints[4],
         }
         infos: dict[str, Any] = {
-            "ee_pos": masked(self._obs[:, 0:2].copy()),
+            "ee_pos": vec[0],
             "ee_speed_max": cols[kern.SPEED_MAX],
             "force_max": cols[kern.FORCE_MAX],
             "force_ratio_max": cols[kern.FORCE_RATIO_MAX],
             "contact_force_max": cols[kern.CONTACT_MAX],
-            "command": masked(self._cmd.copy()),
-            "proxy": masked(self._proxy.copy()),
-            "goal": masked(self._goal.copy()),
-            "distance": masked(r.dist),
-            "reward_dist": masked(r.reward_dist),
-            "reward_action_rate": masked(r.reward_rate),
+            "command": vec[1],
+            "proxy": vec[2],
+            "goal": vec[3],
+            "distance": r.dist,
+            "reward_dist": r.reward_dist,
+            "reward_action_rate": r.reward_rate,
             "cost": r.cost,
-            "violations": {**violations, **{f"_{k}": mask.copy() for k in violations}},
+            "violations": {**violations, **{f"_{k}": present for k in violations}},
             "invalid_action": ints[4] > 0,
             "sim_unstable": cols[kern.UNSTABLE] > 0,
-            "is_success": masked(r.dist < e0.goal_tolerance),
+            "is_success": success,
         }
         if e0.record_substeps:
-            infos["substeps"] = self._substeps(r.t0, mask)
+            infos["substeps"] = self._substeps(r.t0, mask, present)
         for key in list(infos):
-            infos[f"_{key}"] = mask.copy()
+            infos[f"_{key}"] = present
         if not mask.any():  # every arm was reset: only the reset infos, as SyncVectorEnv
             infos = {}
         for i, info in r.reset_infos.items():
@@ -297,7 +321,9 @@ class VBPSMCArmVectorEnv(VectorEnv):
             self._autoreset = done
         return obs, r.rewards, r.terminated, r.truncated, infos
 
-    def _substeps(self, t0: np.ndarray | None, mask: np.ndarray) -> dict[str, Any]:
+    def _substeps(
+        self, t0: np.ndarray | None, mask: np.ndarray, present: np.ndarray
+    ) -> dict[str, Any]:
         e0 = self.envs[0]
         rec = np.array([env._rec for env in self.envs])
         rec[~mask] = 0.0
@@ -308,7 +334,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         for key, cols in kern.record_fields(2).items():
             sub[key] = rec[:, :, cols]
         return {**{key: np.ascontiguousarray(v) for key, v in sub.items()},
-                **{f"_{key}": mask.copy() for key in sub}}  # fmt: skip
+                **{f"_{key}": present for key in sub}}  # fmt: skip
 
     def close_extras(self, **kwargs: Any) -> None:
         """Close the arms."""
