@@ -1,10 +1,14 @@
 """The compiled 1 kHz loop of :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv`.
 
-:func:`substep` measures ``p(k)``, runs the servo law, writes the actuator controls and updates
-the step's safety statistics; :func:`run_substeps` runs a whole env step — ``substep``, then
-MuJoCo's ``mj_step2`` and ``mj_step1`` called through their C addresses, at every tick — in
-one compiled call. The law itself is :func:`vbpsmc_gym.servos.kernels.tick`, the same code
-that ``Servo.step`` runs.
+:func:`apply_action` turns the policy's action into the held command; :func:`substep`
+measures ``p(k)``, runs the servo law, writes the actuator controls and updates the step's
+safety statistics; :func:`run_substeps` runs a whole env step — the action, then ``substep``,
+MuJoCo's ``mj_step2`` and ``mj_step1`` called through their C addresses at every tick, then the
+observation — in one compiled call, and :func:`run_row` is that call on an env's context row
+(the addresses of its arrays, see ``C_*``), the one argument the env passes. The law itself is
+:func:`vbpsmc_gym.servos.kernels.tick`, the same code that ``Servo.step`` runs; the per-tick
+helpers are inlined into the loop (``inline="always"``), since calling them with ~20 array
+arguments each cost more than the servo law.
 """
 
 from __future__ import annotations

@@ -46,7 +46,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     are ``Jᵀ f``; in ``space="joint"`` it acts on the joint angles [rad] and ``f`` is the
     torque. Each tick runs ``mj_step2`` after the servo and ``mj_step1`` after that, so the
     servo always measures ``p(k)`` at the current state. The ticks of an env step run in one
-    compiled call (``_kernels.run_substeps``, which calls MuJoCo's C functions directly);
+    compiled call (``_kernels.run_row``, which calls MuJoCo's C functions directly);
     ``_run_substeps_python`` is the same loop through the Python bindings, bit-identical.
 
     ## Action Space

@@ -3,8 +3,9 @@
 ``gym.make_vec("VBPSMCArm-v0", num_envs=N, vectorization_mode="vector_entry_point")`` returns
 :class:`VBPSMCArmVectorEnv`. It holds N :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv` (their
 models, data, servos and random generators) but steps all of them in one numba call that runs
-each arm's 1 kHz loop (``_kernels.run_substeps``) on its own thread, and builds the batched
-``info`` with numpy instead of N Python dicts. Per env it behaves exactly as the single env
+each arm's compiled step (``_kernels.run_row`` on the arm's row of a table of context rows) on
+its own thread, computes rewards and terminations in a second compiled call, and builds the
+batched ``info`` with numpy instead of N Python dicts. Per env it behaves exactly as the single env
 under Gymnasium's ``SyncVectorEnv``: same observations, rewards, infos and autoreset
 (``NEXT_STEP``), bit for bit.
 
