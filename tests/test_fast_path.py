@@ -164,3 +164,30 @@ def test_mujoco_timers_switch_off_without_changing_the_simulation() -> None:
     assert runs[True][1] > 0.0 and runs[False][1] == 0.0
     for a, b in zip(runs[True][0], runs[False][0], strict=True):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_copied_env_steps_its_own_data(how: str) -> None:
+    """A copy must not step the original's MjData through stale addresses."""
+    import copy
+    import pickle
+
+    env = gym.make("VBPSMCArm-v0", record_substeps=True).unwrapped
+    env.reset(seed=8)
+    for _ in range(5):
+        env.step(np.array([0.6, -0.4]))
+    twin = copy.deepcopy(env) if how == "deepcopy" else pickle.loads(pickle.dumps(env))
+    qpos = env.data.qpos.copy()
+    twin_out = [twin.step(np.array([-0.5, 0.9]))[0] for _ in range(15)]
+    assert np.array_equal(env.data.qpos, qpos)  # the original did not move
+    env_out = [env.step(np.array([-0.5, 0.9]))[0] for _ in range(15)]
+    for a, b in zip(env_out, twin_out, strict=True):
+        assert np.array_equal(a, b)
+
+
+def test_vector_env_refuses_to_be_copied() -> None:
+    import copy
+
+    venv = gym.make_vec("VBPSMCArm-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    with pytest.raises(TypeError, match="cannot be pickled or copied"):
+        copy.deepcopy(venv)

@@ -211,13 +211,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         low[4:6] = self.goal_region[0]
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
 
-        # Views into MjData's memory, fixed for the env's life: fetching them anew every tick
-        # would cost more than the servo law.
-        d = self.data
-        self._views = (d.site_xpos, d.xanchor, d.xaxis, d.qpos, d.qvel, d.ctrl)
-        self._warning_number = d.warning.number
         self._warning_ids = np.array(_WARNINGS, dtype=np.int64)
-        self._sensordata = d.sensordata
         # One compiled call per env step runs all the ticks (see _mjcall); the Python-level
         # loop remains for a MuJoCo whose C library cannot be located.
         self._fused = _mjcall.STEP1 != 0 and _mjcall.STEP2 != 0
@@ -233,17 +227,43 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._action = np.zeros(2)
         self._act_in = np.zeros(2)  # the policy's raw action of the current step
         self._command = np.zeros(2)
-        self._renderer: mujoco.Renderer | None = None
-        self._viewer: Any = None
         self._needs_reset = True
         self._noise = np.zeros((self.n_substeps, len(JOINTS)))  # encoder noise of one step
+        self._warnings0 = 0  # MuJoCo's divergence warnings at reset
+        self._attach()
+
+    # Attributes that point into MjData's memory (or hold addresses, or a renderer): not
+    # copied or pickled, but derived again from the copy's own arrays (_attach).
+    _DERIVED = ("_views", "_warning_number", "_sensordata", "_ctx", "_bound", "_held",
+                "_obs_ee", "_renderer", "_viewer")  # fmt: skip
+
+    def _attach(self) -> None:
+        """Derive the views into ``data`` and a fresh context row (at creation and unpickling)."""
+        # Views into MjData's memory, fixed for the data's life: fetching them anew every tick
+        # would cost more than the servo law.
+        d = self.data
+        self._views = (d.site_xpos, d.xanchor, d.xaxis, d.qpos, d.qvel, d.ctrl)
+        self._warning_number = d.warning.number
+        self._sensordata = d.sensordata
         # The context row of the compiled step (_kernels.C_*): the addresses of the arrays
         # above, the servo's and MuJoCo's. _bind() writes it; step() re-binds whenever the
         # servo's arrays, the force configuration or record_substeps changed.
         self._ctx = np.zeros(kern.N_CTX, dtype=np.int64)
         self._bound: tuple[Any, ...] = (None,) * 5
         self._held: dict[int, np.ndarray] = {}  # the row (-1) and each address's array
-        self._warnings0 = 0  # MuJoCo's divergence warnings at reset
+        self._renderer: mujoco.Renderer | None = None
+        self._viewer: Any = None
+        if not self._needs_reset:
+            self._bind()
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickling and ``copy.deepcopy``: everything but the views and addresses."""
+        return {k: v for k, v in self.__dict__.items() if k not in self._DERIVED}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Restore a pickled or copied env, bound to its own MjData and arrays."""
+        self.__dict__.update(state)
+        self._attach()
 
     # Hooks for abnormal events (vbpsmc_gym.faults); reset() restores both. They are
     # properties because the compiled step reads them from the arrays they write.

@@ -168,6 +168,13 @@ class VBPSMCArmVectorEnv(VectorEnv):
         threads = numba.config.NUMBA_NUM_THREADS
         self._run = run_batch_parallel if (n > 1 and threads > 1) else run_batch_serial
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Not picklable: the arms' arrays are rows of the vector env's (copies would split)."""
+        raise TypeError(
+            "VBPSMCArmVectorEnv cannot be pickled or copied (its arms share batched arrays); "
+            "make a new one with gym.make_vec, or copy the single envs"
+        )
+
     # ------------------------------------------------------------------------------ helpers
     def _check_uniform(self) -> None:
         s0 = self.envs[0].servo
