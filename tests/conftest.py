@@ -3,3 +3,21 @@
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+import re
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture
+def unlimited_model(tmp_path: Path) -> Path:
+    """The arm's MJCF without actuator torque limits, so that a bad servo can diverge."""
+    from vbpsmc_gym.assets import model_path
+
+    xml, n = re.subn(r'<motor ctrlrange="[^"]*"/>', "", Path(model_path()).read_text())
+    assert n == 2
+    path = tmp_path / "unlimited.xml"
+    path.write_text(xml)
+    return path

@@ -27,7 +27,6 @@ import pytest
 from gymnasium import spaces
 
 import vbpsmc_gym
-from vbpsmc_gym.assets import model_path
 from vbpsmc_gym.servos import PID, PSMC, VBPSMC
 from vbpsmc_gym.wrappers import SwapServo
 
@@ -806,19 +805,9 @@ def test_swap_servo_rejects_unknown() -> None:
 
 
 # ------------------------------------------------------------------------- unstable simulation
-def _unlimited_model(tmp_path: Path) -> Path:
-    """The arm without actuator torque limits, so that a bad servo can diverge."""
-    xml = Path(model_path()).read_text()
-    xml2, n = re.subn(r'<motor ctrlrange="[^"]*"/>', "", xml)
-    assert n == 2
-    path = tmp_path / "unlimited.xml"
-    path.write_text(xml2)
-    return path
-
-
 @pytest.mark.parametrize("space", SPACES)
-def test_unstable_simulation_terminates(space: str, tmp_path: Path) -> None:
-    path = _unlimited_model(tmp_path)
+def test_unstable_simulation_terminates(space: str, unlimited_model: Path) -> None:
+    path = unlimited_model
     env = gym.make(ENV_ID, space=space, servo="pid", servo_params={"B": 1e6}, model_file=str(path))
     assert not env.unwrapped.model.actuator_ctrllimited.any()
     env.reset(seed=0)

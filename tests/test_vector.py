@@ -102,3 +102,22 @@ def test_sb3_adapter_equals_dummy_vec_env() -> None:
                 assert a["episode"]["r"] == b["episode"]["r"]
                 assert a["episode"]["l"] == b["episode"]["l"]
                 assert a["TimeLimit.truncated"] == b["TimeLimit.truncated"]
+
+
+def test_diverging_arms_terminate_as_in_sync_vector_env(unlimited_model) -> None:
+    """MuJoCo's divergence inside the threaded step: reported per arm, then autoreset."""
+    kwargs = {"servo": "pid", "servo_params": {"B": 1e6}, "model_file": str(unlimited_model)}
+    native = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                          **kwargs)  # fmt: skip
+    sync = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="sync", **kwargs)
+    _same(native.reset(seed=2), sync.reset(seed=2))
+    diverged = np.zeros(3, dtype=bool)
+    for _ in range(8):
+        actions = np.full((3, 2), 0.5, np.float32)
+        out_native, out_sync = native.step(actions), sync.step(actions)
+        _same(out_native, out_sync)
+        terminated, info = out_native[2], out_native[4]
+        if terminated.any():
+            assert info["sim_unstable"][terminated].all()
+        diverged |= terminated
+    assert diverged.all()
