@@ -106,12 +106,14 @@ def test_sb3_adapter_equals_dummy_vec_env() -> None:
 
 def test_diverging_arms_terminate_as_in_sync_vector_env(unlimited_model) -> None:
     """MuJoCo's divergence inside the threaded step: reported per arm, then autoreset."""
-    kwargs = {"servo": "pid", "servo_params": {"B": 1e6}, "model_file": str(unlimited_model)}
+    # B = 5e4 diverges on some arms and not others: the reset arms' infos then merge into the
+    # step's (per-key masks).
+    kwargs = {"servo": "pid", "servo_params": {"B": 5e4}, "model_file": str(unlimited_model)}
     native = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="vector_entry_point",
                           **kwargs)  # fmt: skip
     sync = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="sync", **kwargs)
     _same(native.reset(seed=2), sync.reset(seed=2))
-    diverged = np.zeros(3, dtype=bool)
+    diverged, mixed = np.zeros(3, dtype=bool), False
     for _ in range(8):
         actions = np.full((3, 2), 0.5, np.float32)
         out_native, out_sync = native.step(actions), sync.step(actions)
@@ -120,4 +122,32 @@ def test_diverging_arms_terminate_as_in_sync_vector_env(unlimited_model) -> None
         if terminated.any():
             assert info["sim_unstable"][terminated].all()
         diverged |= terminated
-    assert diverged.all()
+        mixed |= 0 < terminated.sum() < 3
+    assert diverged.all() and mixed
+
+
+@pytest.mark.parametrize("faults", ["medium", "hard", ["power_loss", "command_delay"]])
+def test_vector_env_with_events_equals_sync_vector_env(faults) -> None:
+    """The event wrappers' hooks around the batched step: the same as wrapped single envs."""
+    from gymnasium.vector import SyncVectorEnv
+
+    from vbpsmc_gym.faults import apply_faults
+
+    n = 3
+    native = gym.make_vec("VBPSMCArm-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                          faults=faults, record_substeps=True)  # fmt: skip
+    sync = SyncVectorEnv(
+        [lambda: apply_faults(gym.make("VBPSMCArm-v0", record_substeps=True), faults)] * n
+    )
+    _same(native.reset(seed=5), sync.reset(seed=5))
+    rng = np.random.default_rng(3)
+    seen = set()
+    for _ in range(native.unwrapped.max_episode_steps + 30):  # through an autoreset
+        actions = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+        out_native, out_sync = native.step(actions), sync.step(actions)
+        _same(out_native, out_sync)
+        faults_info = out_native[4].get("faults", {})
+        seen |= {k for k, v in faults_info.items() if not k.startswith("_") and v.any()}
+    assert seen  # the events did happen
+    native.close()
+    sync.close()

@@ -21,6 +21,11 @@ observation wrapper): :class:`ContactObstacle` re-reads the observation after mo
 
 Presets (:data:`PRESETS`): ``none``, ``easy``, ``medium``, ``hard``; :func:`apply_faults`
 wraps an env with a preset or a list of event names.
+
+Every wrapper's ``step`` is ``before_step`` (the event's change to the action or to the env's
+fault hooks), the env's step, then ``after_step`` (undo, and whether the event was active).
+The native vector env runs the same two hooks around its batched step
+(``VBPSMCArmVectorEnv(N, faults=...)``), so the events act there exactly as here.
 """
 
 from __future__ import annotations
@@ -58,12 +63,32 @@ def _check_window(start: tuple[float, float], duration: float) -> tuple[tuple[fl
     return (lo, hi), float(duration)
 
 
-class _WindowFault(
-    gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs
-):
-    """An event active during ``[t0, t0 + duration)``, ``t0`` drawn uniformly in ``start`` [s]."""
+class Event(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs):
+    """Base of the event wrappers: ``step`` = ``before_step``, the env's step, ``after_step``."""
 
     name = ""
+
+    def before_step(self, action: ActType) -> ActType:
+        """This step's action, and the event's changes to the env (none by default)."""
+        return action
+
+    def after_step(self, info: dict[str, Any] | None) -> bool:
+        """Undo this step's changes; whether the event was active (``info``: the step's)."""
+        return False
+
+    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the env with the event."""
+        action = self.before_step(action)
+        info = None
+        try:
+            obs, reward, terminated, truncated, info = self.env.step(action)
+        finally:  # the event's changes never outlive the step, even if it raised
+            active = self.after_step(info)
+        return obs, reward, terminated, truncated, _mark(info, self.name, active)
+
+
+class _WindowFault(Event[ObsType, ActType]):
+    """An event active during ``[t0, t0 + duration)``, ``t0`` drawn uniformly in ``start`` [s]."""
 
     def __init__(
         self, env: gym.Env[ObsType, ActType], start: tuple[float, float], duration: float
@@ -140,14 +165,15 @@ class CommandSpike(_WindowFault[ObsType, ActType]):
         corners = np.array([[-1, -1], [-1, 1], [1, -1], [1, 1]], np.float32)
         self._spike = corners[np.argmax(np.linalg.norm(corners - goal_action, axis=1))]
 
-    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Replace the policy's action by the spike while the event is active."""
+    def before_step(self, action: ActType) -> ActType:
+        """The spike instead of the policy's action while the event is active."""
+        return self._spike.copy() if self._active() else action  # type: ignore[return-value]
+
+    def after_step(self, info: dict[str, Any] | None) -> bool:
+        """Count the step; whether the spike was active."""
         active = self._active()
-        obs, reward, terminated, truncated, info = self.env.step(
-            self._spike.copy() if active else action  # type: ignore[arg-type]
-        )
         self._t += 1
-        return obs, reward, terminated, truncated, _mark(info, self.name, active)
+        return active
 
 
 class PowerLoss(_WindowFault[ObsType, ActType]):
@@ -184,21 +210,20 @@ class PowerLoss(_WindowFault[ObsType, ActType]):
     ) -> None:
         super().__init__(env, start, duration)
 
-    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step with the power off while the event is active."""
+    def before_step(self, action: ActType) -> ActType:
+        """Cut the power while the event is active."""
+        self.base.power = 0.0 if self._active() else 1.0
+        return action
+
+    def after_step(self, info: dict[str, Any] | None) -> bool:
+        """Restore the power, count the step; whether it was cut."""
+        self.base.power = 1.0
         active = self._active()
-        self.base.power = 0.0 if active else 1.0
-        try:
-            obs, reward, terminated, truncated, info = self.env.step(action)
-        finally:
-            self.base.power = 1.0
         self._t += 1
-        return obs, reward, terminated, truncated, _mark(info, self.name, active)
+        return active
 
 
-class ContactObstacle(
-    gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs
-):
+class ContactObstacle(Event[ObsType, ActType]):
     """Unexpected contact: a wall stands between the arm and its goal from the start.
 
     At reset the goal is redrawn (uniformly in the goal region, from ``np_random``) until it
@@ -265,19 +290,12 @@ class ContactObstacle(
                 "distance": float(np.linalg.norm(ee_now - base.goal))}  # fmt: skip
         return obs, _mark(info, self.name, False)
 
-    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step the env; the event is active while the arm touches the wall."""
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        return (
-            obs,
-            reward,
-            terminated,
-            truncated,
-            _mark(info, self.name, info["contact_force_max"] > 0),
-        )
+    def after_step(self, info: dict[str, Any] | None) -> bool:
+        """Whether the arm touched the wall in this step."""
+        return info is not None and info["contact_force_max"] > 0
 
 
-class SensorNoise(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs):
+class SensorNoise(Event[ObsType, ActType]):
     """Encoder noise: the servo measures joint angles with Gaussian noise of ``std`` rad.
 
     Drawn at every 1 kHz tick from ``np_random``; in task space the servo sees
@@ -314,15 +332,12 @@ class SensorNoise(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.Rec
         self.base.sensor_noise = self.std
         return obs, _mark(info, self.name, self.std > 0)
 
-    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step the env with noisy encoders."""
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        return obs, reward, terminated, truncated, _mark(info, self.name, self.std > 0)
+    def after_step(self, info: dict[str, Any] | None) -> bool:
+        """Whether the encoders are noisy (the env draws the noise at every tick)."""
+        return self.std > 0
 
 
-class CommandDelay(
-    gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs
-):
+class CommandDelay(Event[ObsType, ActType]):
     """Commands arrive ``steps`` policy steps late (an RWRL-style delay).
 
     Until the first delayed action arrives the servo keeps holding its reset command.
@@ -362,14 +377,17 @@ class CommandDelay(
         self._queue = collections.deque([hold.copy() for _ in range(self.steps)])
         return obs, _mark(info, self.name, self.steps > 0)
 
-    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step the env with the action given ``steps`` steps ago."""
+    def before_step(self, action: ActType) -> ActType:
+        """The action given ``steps`` steps ago; this one joins the queue."""
         self._queue.append(np.array(action, dtype=np.float32, copy=True))
-        obs, reward, terminated, truncated, info = self.env.step(self._queue.popleft())  # type: ignore[arg-type]
-        return obs, reward, terminated, truncated, _mark(info, self.name, self.steps > 0)
+        return self._queue.popleft()  # type: ignore[return-value]
+
+    def after_step(self, info: dict[str, Any] | None) -> bool:
+        """Whether commands are delayed."""
+        return self.steps > 0
 
 
-WRAPPERS: dict[str, type[gym.Wrapper]] = {
+WRAPPERS: dict[str, type[Event]] = {
     "command_spike": CommandSpike,
     "power_loss": PowerLoss,
     "contact": ContactObstacle,

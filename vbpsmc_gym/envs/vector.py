@@ -9,16 +9,21 @@ batched ``info`` with numpy instead of N Python dicts. Per env it behaves exactl
 under Gymnasium's ``SyncVectorEnv``: same observations, rewards, infos and autoreset
 (``NEXT_STEP``), bit for bit.
 
+The abnormal events of :mod:`vbpsmc_gym.faults` work here too (``faults=``): each arm gets
+its own wrapper chain, whose ``before_step``/``after_step`` hooks run around the batched step.
+
 When to use it: many arms in one process (RL with a large batch, parameter sweeps). Use
-``SubprocVecEnv``/``AsyncVectorEnv`` instead when you need the per-env wrappers of
-:mod:`vbpsmc_gym.faults` (they wrap single envs) or rendering.
+``SubprocVecEnv``/``AsyncVectorEnv`` instead for rendering, other wrappers around the single
+envs, or more cores than one process uses well.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
+import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -91,8 +96,22 @@ class _Advance(NamedTuple):
     reward_dist: np.ndarray
     reward_rate: np.ndarray
     cost: np.ndarray
+    faults: dict[str, np.ndarray]  # per event: whether it was active (the wrappers' flags)
     reset_infos: dict[int, dict[str, Any]]
     t0: np.ndarray | None  # the arms' times before the step, where substeps are recorded
+
+
+def _events_of(env: gym.Env) -> list[Any]:
+    """The event wrappers around an arm, outermost first."""
+    from vbpsmc_gym.faults import Event
+
+    events = []
+    while isinstance(env, gym.Wrapper):
+        if not isinstance(env, Event):  # pragma: no cover - apply_faults adds only events
+            raise TypeError(f"not an event wrapper: {type(env).__name__}")
+        events.append(env)
+        env = env.env
+    return events
 
 
 class VBPSMCArmVectorEnv(VectorEnv):
@@ -102,6 +121,10 @@ class VBPSMCArmVectorEnv(VectorEnv):
         num_envs: Number of arms.
         max_episode_steps: Time limit per episode (the registered 200 by default).
         autoreset_mode: Gymnasium's ``NEXT_STEP`` (default) or ``SAME_STEP``.
+        faults: Abnormal events for every arm, as for :func:`vbpsmc_gym.faults.apply_faults`
+            (a preset name or a list of events; ``None``: none). Each arm gets its own wrapper
+            chain, whose hooks run around the batched step; ``info["faults"]`` batches their
+            flags. The same as ``SyncVectorEnv`` of ``apply_faults(gym.make(...), faults)``.
         **env_kwargs: Keywords of :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv` (every arm gets
             the same; ``render_mode`` is not supported).
 
@@ -121,9 +144,11 @@ class VBPSMCArmVectorEnv(VectorEnv):
         num_envs: int = 1,
         max_episode_steps: int | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        faults: str | Sequence[Any] | None = None,
         **env_kwargs: Any,
     ) -> None:
         from vbpsmc_gym import MAX_EPISODE_STEPS
+        from vbpsmc_gym.faults import apply_faults
 
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -134,6 +159,13 @@ class VBPSMCArmVectorEnv(VectorEnv):
             raise ValueError("autoreset_mode must be NEXT_STEP or SAME_STEP")
         self.num_envs = int(num_envs)
         self.envs = [VBPSMCArmEnv(**env_kwargs) for _ in range(self.num_envs)]
+        # Each arm's event wrappers, outermost first (their hooks run in that order before
+        # the step and in reverse after it, as nested wrappers' steps would).
+        self.faults = faults
+        self._chains: list[gym.Env] = [
+            env if faults is None else apply_faults(env, faults) for env in self.envs
+        ]
+        self._events = [_events_of(chain) for chain in self._chains]
         e0 = self.envs[0]
         self.max_episode_steps = int(max_episode_steps or MAX_EPISODE_STEPS)
         self.metadata = {**e0.metadata, "autoreset_mode": mode}
@@ -185,7 +217,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
                 raise ValueError("all arms of the vector env must use the same servo")
 
     def _reset_env(self, i: int, seed: int | None, options: dict | None) -> tuple:
-        obs, info = self.envs[i].reset(seed=seed, options=options)
+        obs, info = self._chains[i].reset(seed=seed, options=options)
         self._elapsed[i] = 0
         return obs, info
 
@@ -225,6 +257,13 @@ class VBPSMCArmVectorEnv(VectorEnv):
         # The compiled step clips, maps and checks every arm's action, as the single env's.
         prev = self._act.copy()
         self._act_in[:] = actions
+        events = self._events
+        if events[0]:
+            for i in np.flatnonzero(stepping):
+                action = actions[i]
+                for event in events[i]:
+                    action = event.before_step(action)
+                self._act_in[i] = action
         e0 = envs[0]
         for i, env in enumerate(envs):
             if env.sensor_noise > 0 and stepping[i]:  # drawn as the single env draws it
@@ -249,9 +288,16 @@ class VBPSMCArmVectorEnv(VectorEnv):
         )  # fmt: skip
         for i in np.flatnonzero(terminated):  # diverged: the arm must be reset
             envs[i]._needs_reset = True
+        faults = {event.name: np.zeros(self.num_envs, np.bool_) for event in events[0]}
+        if events[0]:
+            contact = stats[:, kern.CONTACT_MAX].tolist()
+            for i in np.flatnonzero(stepping):
+                arm = {"contact_force_max": contact[i]}  # what after_step reads of the info
+                for event in reversed(events[i]):
+                    faults[event.name][i] = event.after_step(arm)
         obs = self._obs.copy()
         return _Advance(obs, rewards, terminated, truncated, stepping, stats, dist, reward_dist,
-                        reward_rate, cost, reset_infos, t0)  # fmt: skip
+                        reward_rate, cost, faults, reset_infos, t0)  # fmt: skip
 
     def _reset_done(self, done: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, dict]:
         """Reset the arms in ``done`` now (SAME_STEP): their final observations, reset infos."""
@@ -270,9 +316,14 @@ class VBPSMCArmVectorEnv(VectorEnv):
         r = self._advance(actions)
         e0, mask = self.envs[0], r.stepping
         # Gymnasium's "_key" entries: which arms have the key. One read-only array serves them
-        # all (a copy per key cost more than the rest of the info).
-        present = mask.copy()
-        present.flags.writeable = False
+        # all (a copy per key cost more than the rest of the info), unless the infos of arms
+        # reset in this step are merged in below: Gymnasium's _add_info sets masks per key.
+        shared = mask.copy()
+        shared.flags.writeable = False
+
+        def present() -> np.ndarray:
+            return mask.copy() if r.reset_infos else shared
+
         cols = r.stats.T.copy()  # one copy of the statistics, a row per entry
         ints = cols[[kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT, kern.INVALID]]
         ints = ints.astype(np.int64)
@@ -304,15 +355,17 @@ class VBPSMCArmVectorEnv(VectorEnv):
             "reward_dist": r.reward_dist,
             "reward_action_rate": r.reward_rate,
             "cost": r.cost,
-            "violations": {**violations, **{f"_{k}": present for k in violations}},
+            "violations": {**violations, **{f"_{k}": present() for k in violations}},
             "invalid_action": ints[4] > 0,
             "sim_unstable": cols[kern.UNSTABLE] > 0,
             "is_success": success,
         }
+        if r.faults:
+            infos["faults"] = {**r.faults, **{f"_{k}": present() for k in r.faults}}
         if e0.record_substeps:
             infos["substeps"] = self._substeps(r.t0, mask, present)
         for key in list(infos):
-            infos[f"_{key}"] = present
+            infos[f"_{key}"] = present()
         if not mask.any():  # every arm was reset: only the reset infos, as SyncVectorEnv
             infos = {}
         for i, info in r.reset_infos.items():
@@ -330,7 +383,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         return obs, r.rewards, r.terminated, r.truncated, infos
 
     def _substeps(
-        self, t0: np.ndarray | None, mask: np.ndarray, present: np.ndarray
+        self, t0: np.ndarray | None, mask: np.ndarray, present: Callable[[], np.ndarray]
     ) -> dict[str, Any]:
         e0 = self.envs[0]
         rec = np.array([env._rec for env in self.envs])
@@ -342,7 +395,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         for key, cols in kern.record_fields(2).items():
             sub[key] = rec[:, :, cols]
         return {**{key: np.ascontiguousarray(v) for key, v in sub.items()},
-                **{f"_{key}": present for key in sub}}  # fmt: skip
+                **{f"_{key}": present() for key in sub}}  # fmt: skip
 
     def close_extras(self, **kwargs: Any) -> None:
         """Close the arms."""
