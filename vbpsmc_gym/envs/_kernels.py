@@ -250,34 +250,24 @@ def diverged(warning_number, warning_ids, baseline):  # pragma: no cover - compi
     return total > baseline
 
 
-@intrinsic
-def _f64_ptr(typingctx, addr):  # pragma: no cover - compiled
-    sig = types.CPointer(types.float64)(types.int64)
+def _pointer_cast(element: types.Type, ir_element: ir.Type):
+    """An intrinsic turning an int64 address into a typed pointer (for ``numba.carray``)."""
 
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], ir.DoubleType().as_pointer())
+    @intrinsic
+    def cast(typingctx, addr):  # pragma: no cover - compiled
+        sig = types.CPointer(element)(types.int64)
 
-    return sig, codegen
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], ir_element.as_pointer())
 
+        return sig, codegen
 
-@intrinsic
-def _i64_ptr(typingctx, addr):  # pragma: no cover - compiled
-    sig = types.CPointer(types.int64)(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], ir.IntType(64).as_pointer())
-
-    return sig, codegen
+    return cast
 
 
-@intrinsic
-def _i32_ptr(typingctx, addr):  # pragma: no cover - compiled
-    sig = types.CPointer(types.int32)(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], ir.IntType(32).as_pointer())
-
-    return sig, codegen
+_f64_ptr = _pointer_cast(types.float64, ir.DoubleType())
+_i64_ptr = _pointer_cast(types.int64, ir.IntType(64))
+_i32_ptr = _pointer_cast(types.int32, ir.IntType(32))
 
 
 @njit(cache=True)
