@@ -214,7 +214,10 @@ def run_name(args: Args) -> str:
 def main(argv: list[str] | None = None) -> Path:
     """Train, evaluate periodically, save everything; returns the run folder."""
     args = parse_args(argv)
-    vbpsmc_gym.set_mujoco_timers(args.mujoco_timers)  # this process (subproc workers keep them)
+    try:  # this process (subproc workers keep them)
+        vbpsmc_gym.set_mujoco_timers(args.mujoco_timers)
+    except RuntimeError as err:  # pragma: no cover - a MuJoCo whose C library is not found
+        print(f"warning: {err}; training with MuJoCo's timers")
     hp = load_hyperparams(args.hyperparams, args.env_id)
     n_envs = args.n_envs or int(hp.pop("n_envs", 8))
     hp.pop("n_envs", None)
