@@ -16,8 +16,9 @@ servo applied at every tick, recorded, then fed to ``mujoco.rollout`` from the s
 state (the replay reproduces the env's states bit for bit, which the tests check). Its ratio
 is what the servo and the environment add to the physics they run.
 
-Timings are the best of ``--repeats`` blocks of ``--steps`` calls each, which filters out
-scheduler noise; ``--json`` writes every row.
+Timings are the best of ``--repeats`` rounds, each timing a block of ``--steps`` env steps,
+then the same physics raw, in turn (so that both see the same machine conditions); ``--json``
+writes every row.
 """
 
 from __future__ import annotations
@@ -34,16 +35,6 @@ from mujoco import rollout
 
 from vbpsmc_gym import set_mujoco_timers  # (the import registers the env)
 from vbpsmc_gym.envs import VBPSMCArmEnv
-
-
-def _best_time(fn, steps: int, repeats: int) -> float:
-    best = np.inf
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn(steps)
-        best = min(best, (time.perf_counter() - start) / steps)
-    return best
-
 
 STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -97,12 +88,18 @@ def replay(model: mujoco.MjModel, states: np.ndarray, controls: np.ndarray, thre
     return run
 
 
-def _best_of(fn, repeats: int) -> float:
-    best = np.inf
+def _interleaved(blocks: list, repeats: int) -> list[float]:
+    """The best time of each block over ``repeats`` rounds that run every block in turn.
+
+    Interleaving gives the env and its raw baseline the same machine conditions (on a shared
+    virtual machine, noise comes in bursts); the best of the rounds filters the noise out.
+    """
+    best = [np.inf] * len(blocks)
     for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
+        for k, block in enumerate(blocks):
+            start = time.perf_counter()
+            block()
+            best[k] = min(best[k], time.perf_counter() - start)
     return best
 
 
@@ -139,11 +136,9 @@ def measure(
 
     run_env(200)  # warm-up: numba kernels loaded, caches hot
     run_raw(200)
-    t_env = _best_time(run_env, steps, repeats)
-    t_raw = _best_time(run_raw, steps, repeats)
     states, controls = record_trajectory([VBPSMCArmEnv(servo=servo, space=space)], steps)
-    t_traj = _best_of(replay(model, states, controls), repeats) / steps
-    return _row(t_env, t_raw, t_traj)
+    blocks = [lambda: run_env(steps), lambda: run_raw(steps), replay(model, states, controls)]
+    return _row(*(t / steps for t in _interleaved(blocks, repeats)))
 
 
 def measure_substeps(nsub: int, steps: int, repeats: int) -> dict[str, float]:
@@ -165,10 +160,9 @@ def measure_substeps(nsub: int, steps: int, repeats: int) -> dict[str, float]:
 
     run_env(100)
     run_raw(100)
-    t_env, t_raw = _best_time(run_env, steps, repeats), _best_time(run_raw, steps, repeats)
     states, controls = record_trajectory([VBPSMCArmEnv(control_dt=nsub * 0.001)], steps)
-    t_traj = _best_of(replay(env.model, states, controls), repeats) / steps
-    return _row(t_env, t_raw, t_traj)
+    blocks = [lambda: run_env(steps), lambda: run_raw(steps), replay(env.model, states, controls)]
+    return _row(*(t / steps for t in _interleaved(blocks, repeats)))
 
 
 def measure_vector(n_envs: int, steps: int, repeats: int) -> dict[str, float]:
@@ -195,8 +189,6 @@ def measure_vector(n_envs: int, steps: int, repeats: int) -> dict[str, float]:
 
     run_env(50)
     run_raw(50)
-    t_env = _best_time(run_env, steps, repeats) / n_envs
-    t_raw = _best_time(run_raw, steps, repeats) / n_envs
     # The same arms' trajectories (as single envs, without the time limit's resets) replayed
     # by mujoco.rollout on as many threads as the vector env uses.
     import numba
@@ -204,7 +196,9 @@ def measure_vector(n_envs: int, steps: int, repeats: int) -> dict[str, float]:
     arms = [VBPSMCArmEnv() for _ in range(n_envs)]
     states, controls = record_trajectory(arms, steps)
     threads = min(n_envs, numba.config.NUMBA_NUM_THREADS)
-    t_traj = _best_of(replay(model, states, controls, threads), repeats) / steps / n_envs
+    blocks = [lambda: run_env(steps), lambda: run_raw(steps),
+              replay(model, states, controls, threads)]  # fmt: skip
+    t_env, t_raw, t_traj = (t / steps / n_envs for t in _interleaved(blocks, repeats))
     return {"env_step_us_per_arm": t_env * 1e6, "batch_step_us_per_arm": t_raw * 1e6,
             "ratio": t_env / t_raw, "raw_same_trajectory_us_per_arm": t_traj * 1e6,
             "ratio_same_trajectory": t_env / t_traj}  # fmt: skip
@@ -214,7 +208,7 @@ def main(argv: list[str] | None = None) -> None:
     """Print (and optionally save) the table of env-step / raw-physics ratios."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2000, help="env steps per timing block")
-    parser.add_argument("--repeats", type=int, default=5, help="timing blocks (best is kept)")
+    parser.add_argument("--repeats", type=int, default=7, help="timing rounds (best is kept)")
     parser.add_argument("--servos", nargs="+", default=["vbpsmc", "psmc", "pid"])
     parser.add_argument("--spaces", nargs="+", default=["task", "joint"])
     parser.add_argument("--substeps", nargs="+", type=int, default=[10, 20, 50])
