@@ -657,7 +657,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._action[:] = self._to_action(p0)
         self.servo.reset(p0)
         self._warnings0 = self._warning_count()
-        self._bind()
+        self._bind_if_stale()
+        self._ctx[kern.C_WARN0] = self._warnings0
         self._needs_reset = False
         if self.render_mode == "human":
             self.render()

@@ -20,7 +20,8 @@ envs, or more cores than one process uses well.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+import operator
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import gymnasium as gym
@@ -99,6 +100,9 @@ class _Advance(NamedTuple):
     faults: dict[str, np.ndarray]  # per event: whether it was active (the wrappers' flags)
     reset_infos: dict[int, dict[str, Any]]
     t0: np.ndarray | None  # the arms' times before the step, where substeps are recorded
+
+
+_NEEDS_RESET = operator.attrgetter("_needs_reset")
 
 
 def _events_of(env: gym.Env) -> list[Any]:
@@ -251,7 +255,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         for i in np.flatnonzero(self._autoreset):
             _, reset_infos[i] = self._reset_env(int(i), None, None)  # its obs: its row of _obs
         envs = self.envs
-        if any(env._needs_reset for env in envs):  # an env that diverged and was not reset
+        if any(map(_NEEDS_RESET, envs)):  # an env that diverged and was not reset
             raise RuntimeError("call reset() before step()")
 
         # The compiled step clips, maps and checks every arm's action, as the single env's.
@@ -273,13 +277,8 @@ class VBPSMCArmVectorEnv(VectorEnv):
         self._run(stepping, self._table)
 
         # math.hypot, as the single env (numpy's hypot may differ in the last bit).
-        dist = np.array(
-            [
-                math.hypot(x - gx, y - gy)
-                for (x, y), (gx, gy) in zip(self._obs[:, 0:2].tolist(), self._goal.tolist(),
-                                            strict=True)
-            ]
-        )  # fmt: skip
+        diff = (self._obs[:, 0:2] - self._goal).T.tolist()
+        dist = np.array(list(map(math.hypot, *diff)))
         # Statistics of the arms that stepped; for those reset instead every entry is 0 (and
         # masked out of the info, as in SyncVectorEnv).
         stats, rewards, reward_dist, reward_rate, terminated, truncated, cost = _finish(
@@ -321,8 +320,13 @@ class VBPSMCArmVectorEnv(VectorEnv):
         shared = mask.copy()
         shared.flags.writeable = False
 
-        def present() -> np.ndarray:
-            return mask.copy() if r.reset_infos else shared
+        def with_masks(entries: dict[str, Any]) -> dict[str, Any]:
+            keys = [f"_{k}" for k in entries]
+            if r.reset_infos:
+                entries.update({k: mask.copy() for k in keys})
+            else:
+                entries.update(dict.fromkeys(keys, shared))
+            return entries
 
         cols = r.stats.T.copy()  # one copy of the statistics, a row per entry
         ints = cols[[kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT, kern.INVALID]]
@@ -355,17 +359,16 @@ class VBPSMCArmVectorEnv(VectorEnv):
             "reward_dist": r.reward_dist,
             "reward_action_rate": r.reward_rate,
             "cost": r.cost,
-            "violations": {**violations, **{f"_{k}": present() for k in violations}},
+            "violations": with_masks(violations),
             "invalid_action": ints[4] > 0,
             "sim_unstable": cols[kern.UNSTABLE] > 0,
             "is_success": success,
         }
         if r.faults:
-            infos["faults"] = {**r.faults, **{f"_{k}": present() for k in r.faults}}
+            infos["faults"] = with_masks(r.faults)
         if e0.record_substeps:
-            infos["substeps"] = self._substeps(r.t0, mask, present)
-        for key in list(infos):
-            infos[f"_{key}"] = present()
+            infos["substeps"] = with_masks(self._substeps(r.t0, mask))
+        infos = with_masks(infos)
         if not mask.any():  # every arm was reset: only the reset infos, as SyncVectorEnv
             infos = {}
         for i, info in r.reset_infos.items():
@@ -382,9 +385,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
             self._autoreset = done
         return obs, r.rewards, r.terminated, r.truncated, infos
 
-    def _substeps(
-        self, t0: np.ndarray | None, mask: np.ndarray, present: Callable[[], np.ndarray]
-    ) -> dict[str, Any]:
+    def _substeps(self, t0: np.ndarray | None, mask: np.ndarray) -> dict[str, Any]:
         e0 = self.envs[0]
         rec = np.array([env._rec for env in self.envs])
         rec[~mask] = 0.0
@@ -393,9 +394,8 @@ class VBPSMCArmVectorEnv(VectorEnv):
         time[~mask] = 0.0
         sub = {"time": time}
         for key, cols in kern.record_fields(2).items():
-            sub[key] = rec[:, :, cols]
-        return {**{key: np.ascontiguousarray(v) for key, v in sub.items()},
-                **{f"_{key}": present() for key in sub}}  # fmt: skip
+            sub[key] = np.ascontiguousarray(rec[:, :, cols])
+        return sub
 
     def close_extras(self, **kwargs: Any) -> None:
         """Close the arms."""

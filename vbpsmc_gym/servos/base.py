@@ -181,6 +181,7 @@ class Servo:
         if not isinstance(config, self.Config):
             raise TypeError(f"{type(self).__name__} needs a {self.Config.__name__}")
         self.config = config
+        self._matrices: dict[int, np.ndarray] = {}  # config.matrix(n) by n
         self.params: np.ndarray | None = None
         self.state: np.ndarray | None = None
         self.out: np.ndarray | None = None
@@ -215,11 +216,21 @@ class Servo:
         if not np.all(np.isfinite(p)):
             raise ValueError("p must be finite")
         n = p.shape[-1]
-        self.params = self.config.matrix(n)
+        if n not in self._matrices:  # the config is frozen: its matrix never changes
+            self._matrices[n] = self.config.matrix(n)
+        params = self._matrices[n]
         self.batch_shape = p.shape[:-1]
         m = int(np.prod(self.batch_shape, dtype=np.int64))
-        self.state = np.zeros((m, 4, n))
-        self.out = np.zeros((m, 4, n))
+        if self.state is not None and self.state.shape == (m, 4, n):
+            # The same arrays, reset in place: whoever holds them by address (an env's compiled
+            # step) stays valid, and a reset allocates nothing.
+            self.params[...] = params
+            self.state[...] = 0.0
+            self.out[...] = 0.0
+        else:
+            self.params = params.copy()
+            self.state = np.zeros((m, 4, n))
+            self.out = np.zeros((m, 4, n))
         self.state[:, P_PREV] = p.reshape(m, n)
         if p_d is None:
             self.state[:, PD_PREV] = self.state[:, P_PREV]
