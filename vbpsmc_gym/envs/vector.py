@@ -188,11 +188,10 @@ class VBPSMCArmVectorEnv(VectorEnv):
         n = self.num_envs
         self._stats = np.zeros((n, kern.N_STATS))
         self._obs = np.zeros((n, e0._obs.shape[0]))
-        self._cmd = np.zeros((n, 2))
+        self._pairs = np.zeros((3, n, 2))  # every arm's command, proxy and goal
+        self._cmd, self._proxy, self._goal = self._pairs
         self._act = np.zeros((n, 2))
         self._act_in = np.zeros((n, 2))
-        self._goal = np.zeros((n, 2))
-        self._proxy = np.zeros((n, 2))
         self._table = np.zeros((n, kern.N_CTX), dtype=np.int64)
         for i, env in enumerate(self.envs):
             env._stats, env._obs, env._command = self._stats[i], self._obs[i], self._cmd[i]
@@ -252,8 +251,9 @@ class VBPSMCArmVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
         stepping = ~self._autoreset
         reset_infos: dict[int, dict[str, Any]] = {}
-        for i in np.flatnonzero(self._autoreset):
-            _, reset_infos[i] = self._reset_env(int(i), None, None)  # its obs: its row of _obs
+        if self._autoreset.any():
+            for i in np.flatnonzero(self._autoreset):
+                _, reset_infos[i] = self._reset_env(int(i), None, None)  # obs: its row of _obs
         envs = self.envs
         if any(map(_NEEDS_RESET, envs)):  # an env that diverged and was not reset
             raise RuntimeError("call reset() before step()")
@@ -270,8 +270,8 @@ class VBPSMCArmVectorEnv(VectorEnv):
                 self._act_in[i] = action
         e0 = envs[0]
         for i, env in enumerate(envs):
-            if env.sensor_noise > 0 and stepping[i]:  # drawn as the single env draws it
-                self._noise[i] = env.np_random.normal(0.0, env.sensor_noise, (e0.n_substeps, 2))
+            if env._sensor_noise > 0 and stepping[i]:  # drawn as the single env draws it
+                self._noise[i] = env.np_random.normal(0.0, env._sensor_noise, (e0.n_substeps, 2))
             env._bind_if_stale()
         t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
         self._run(stepping, self._table)
@@ -285,8 +285,9 @@ class VBPSMCArmVectorEnv(VectorEnv):
             stepping, self._stats, self._act, prev, dist, e0.dist_weight, e0.action_rate_weight,
             self._elapsed, self.max_episode_steps,
         )  # fmt: skip
-        for i in np.flatnonzero(terminated):  # diverged: the arm must be reset
-            envs[i]._needs_reset = True
+        if terminated.any():  # diverged: the arm must be reset
+            for i in np.flatnonzero(terminated):
+                envs[i]._needs_reset = True
         faults = {event.name: np.zeros(self.num_envs, np.bool_) for event in events[0]}
         if events[0]:
             contact = stats[:, kern.CONTACT_MAX].tolist()
@@ -331,8 +332,11 @@ class VBPSMCArmVectorEnv(VectorEnv):
         cols = r.stats.T.copy()  # one copy of the statistics, a row per entry
         ints = cols[[kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT, kern.INVALID]]
         ints = ints.astype(np.int64)
-        # The arms' 2-vectors in one copy; r's arrays are this step's own.
-        vec = np.stack([self._obs[:, 0:2], self._cmd, self._proxy, self._goal])
+        # The arms' 2-vectors (position, command, proxy, goal) in one array; r's arrays are
+        # this step's own.
+        vec = np.empty((4, self.num_envs, 2))
+        vec[0] = self._obs[:, 0:2]
+        vec[1:] = self._pairs
         success = r.dist < e0.goal_tolerance
         if not mask.all():  # zeros for the arms that were reset instead, as SyncVectorEnv
             off = ~mask
