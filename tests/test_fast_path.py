@@ -191,3 +191,23 @@ def test_vector_env_refuses_to_be_copied() -> None:
     venv = gym.make_vec("VBPSMCArm-v0", num_envs=2, vectorization_mode="vector_entry_point")
     with pytest.raises(TypeError, match="cannot be pickled or copied"):
         copy.deepcopy(venv)
+
+
+def test_replaced_mjdata_is_stepped_not_the_old_one() -> None:
+    """``env.data = copy`` (a state restore): the compiled step follows the new MjData."""
+    import copy
+
+    env = gym.make("VBPSMCArm-v0").unwrapped
+    env.reset(seed=9)
+    for _ in range(3):
+        env.step(np.array([0.2, 0.7]))
+    saved = copy.deepcopy(env.data)
+    for _ in range(4):
+        env.step(np.array([-0.8, 0.1]))
+    old = env.data
+    old_time, old_qpos, saved_time = old.time, old.qpos.copy(), saved.time
+    env.data = saved
+    obs, *_ = env.step(np.array([-0.8, 0.1]))
+    assert old.time == old_time and np.array_equal(old.qpos, old_qpos)  # left alone
+    assert saved.time == pytest.approx(saved_time + env.dt)  # the new data was stepped
+    assert np.array_equal(obs[0:2], np.clip(saved.site_xpos[env._site_id, :2], -0.7, 0.7))

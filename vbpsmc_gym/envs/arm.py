@@ -234,27 +234,31 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # Attributes that point into MjData's memory (or hold addresses, or a renderer): not
     # copied or pickled, but derived again from the copy's own arrays (_attach).
-    _DERIVED = ("_views", "_warning_number", "_sensordata", "_ctx", "_bound", "_held",
-                "_obs_ee", "_renderer", "_viewer")  # fmt: skip
+    _DERIVED = ("_views", "_warning_number", "_sensordata", "_viewed", "_ctx", "_bound",
+                "_held", "_obs_ee", "_renderer", "_viewer")  # fmt: skip
 
     def _attach(self) -> None:
         """Derive the views into ``data`` and a fresh context row (at creation and unpickling)."""
+        self._attach_views()
+        # The context row of the compiled step (_kernels.C_*): the addresses of the arrays
+        # above, the servo's and MuJoCo's. _bind() writes it; step() re-binds whenever the
+        # servo's arrays, the force configuration or record_substeps changed.
+        self._ctx = np.zeros(kern.N_CTX, dtype=np.int64)
+        self._bound: tuple[Any, ...] = (None,) * 6
+        self._held: dict[int, np.ndarray] = {}  # the row (-1) and each address's array
+        self._renderer: mujoco.Renderer | None = None
+        self._viewer: Any = None
+        if not self._needs_reset:
+            self._bind()
+
+    def _attach_views(self) -> None:
         # Views into MjData's memory, fixed for the data's life: fetching them anew every tick
         # would cost more than the servo law.
         d = self.data
         self._views = (d.site_xpos, d.xanchor, d.xaxis, d.qpos, d.qvel, d.ctrl)
         self._warning_number = d.warning.number
         self._sensordata = d.sensordata
-        # The context row of the compiled step (_kernels.C_*): the addresses of the arrays
-        # above, the servo's and MuJoCo's. _bind() writes it; step() re-binds whenever the
-        # servo's arrays, the force configuration or record_substeps changed.
-        self._ctx = np.zeros(kern.N_CTX, dtype=np.int64)
-        self._bound: tuple[Any, ...] = (None,) * 5
-        self._held: dict[int, np.ndarray] = {}  # the row (-1) and each address's array
-        self._renderer: mujoco.Renderer | None = None
-        self._viewer: Any = None
-        if not self._needs_reset:
-            self._bind()
+        self._viewed = d
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: everything but the views and addresses."""
@@ -440,17 +444,18 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _binding(self) -> tuple[Any, ...]:
         servo = self.servo
-        return (servo.state, servo.out, servo.params, self._fcfg, self.record_substeps)
+        return (servo.state, servo.out, servo.params, self._fcfg, self.record_substeps, self.data)
 
     def _bind_if_stale(self) -> None:
-        """Re-bind if the servo (or its arrays), the force configuration or the record changed."""
-        servo, (state, out, params, fcfg, record) = self.servo, self._bound
+        """Re-bind if the servo, its arrays, the force bounds, the record or ``data`` changed."""
+        servo, (state, out, params, fcfg, record, data) = self.servo, self._bound
         if (
             servo.state is not state
             or servo.out is not out
             or servo.params is not params
             or self._fcfg is not fcfg
             or self.record_substeps is not record
+            or self.data is not data
         ):
             self._bind()
 
@@ -462,6 +467,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         row never points at freed memory.
         """
         m, d, servo, c = self.model, self.data, self.servo, self._ctx
+        if d is not self._viewed:  # data was replaced: view the new one
+            self._attach_views()
         rec = self._rec if self.record_substeps else self._no_rec
         xpos, xanchor, xaxis, qpos, qvel, ctrl = self._views
         space = self.observation_space
