@@ -561,9 +561,14 @@ def test_sensor_noise_scales_with_std() -> None:
     assert 0 < jitter[0] < jitter[1]
 
 
-def test_sensor_noise_zero_equals_no_wrapper() -> None:
+@pytest.mark.parametrize(
+    "inert",
+    [lambda env: SensorNoise(env, std=0.0), lambda env: CommandDelay(env, steps=0)],
+    ids=["sensor_noise_std_0", "command_delay_0"],
+)
+def test_inert_event_equals_no_wrapper(inert) -> None:
     actions = random_actions()
-    (o1, i1), s1 = episode(SensorNoise(make(), std=0.0), 4, actions)
+    (o1, i1), s1 = episode(inert(make()), 4, actions)
     (o2, i2), s2 = episode(make(), 4, actions)
     assert_same((o1, without_faults(i1)), (o2, i2))
     for a, b in zip(s1, s2, strict=True):
@@ -582,15 +587,6 @@ def test_command_delay_delays_by_exactly_k_steps(k: int) -> None:
     # Until the first action arrives the servo holds its reset command.
     np.testing.assert_allclose(delayed[:k], np.tile(info_d["command"], (k, 1)), atol=1e-6)
     assert not np.allclose(delayed[k - 1], delayed[k], atol=1e-3)
-
-
-def test_command_delay_zero_equals_no_wrapper() -> None:
-    actions = random_actions()
-    (o1, i1), s1 = episode(CommandDelay(make(), steps=0), 4, actions)
-    (o2, i2), s2 = episode(make(), 4, actions)
-    assert_same((o1, without_faults(i1)), (o2, i2))
-    for a, b in zip(s1, s2, strict=True):
-        assert_same((*a[:4], without_faults(a[4])), (*b[:4], b[4]))
 
 
 def test_command_delay_queue_is_refilled_at_reset() -> None:

@@ -127,6 +127,12 @@ class _WindowFault(Event[ObsType, ActType]):
     def _active(self) -> bool:
         return self._first <= self._t < self._last
 
+    def after_step(self, info: dict[str, Any] | None) -> bool:
+        """Count the step; whether the event was active in it."""
+        active = self._active()
+        self._t += 1
+        return active
+
 
 class CommandSpike(_WindowFault[ObsType, ActType]):
     """Wrong position commands: for ``duration`` s the command jumps to a far point, then returns.
@@ -168,12 +174,6 @@ class CommandSpike(_WindowFault[ObsType, ActType]):
     def before_step(self, action: ActType) -> ActType:
         """The spike instead of the policy's action while the event is active."""
         return self._spike.copy() if self._active() else action  # type: ignore[return-value]
-
-    def after_step(self, info: dict[str, Any] | None) -> bool:
-        """Count the step; whether the spike was active."""
-        active = self._active()
-        self._t += 1
-        return active
 
 
 class PowerLoss(_WindowFault[ObsType, ActType]):
@@ -218,9 +218,7 @@ class PowerLoss(_WindowFault[ObsType, ActType]):
     def after_step(self, info: dict[str, Any] | None) -> bool:
         """Restore the power, count the step; whether it was cut."""
         self.base.power = 1.0
-        active = self._active()
-        self._t += 1
-        return active
+        return super().after_step(info)
 
 
 class ContactObstacle(Event[ObsType, ActType]):
