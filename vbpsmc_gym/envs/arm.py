@@ -692,7 +692,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         record = self.record_substeps
         t0 = self.data.time if record else 0.0
         if self._sensor_noise > 0.0:
-            self._noise[:] = self.np_random.normal(0.0, self._sensor_noise, self._noise.shape)
+            self._draw_noise()
         self._bind_if_stale()
         # The substep loop, one compiled call: at every physics tick the servo runs on the state
         # that mj_step1 has just computed (positions, velocities at time k), then mj_step2
@@ -748,6 +748,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode == "human":
             self.render()
         return obs.copy(), reward, unstable, False, info
+
+    def _draw_noise(self) -> None:
+        """This step's encoder noise, one draw per tick and joint from ``np_random``."""
+        self._noise[:] = self.np_random.normal(0.0, self._sensor_noise, self._noise.shape)
 
     def _run_substeps_python(self) -> None:
         """The same loop as ``_kernels.run_row``, with MuJoCo called from Python.

@@ -270,8 +270,8 @@ class VBPSMCArmVectorEnv(VectorEnv):
                 self._act_in[i] = action
         e0 = envs[0]
         for i, env in enumerate(envs):
-            if env._sensor_noise > 0 and stepping[i]:  # drawn as the single env draws it
-                self._noise[i] = env.np_random.normal(0.0, env._sensor_noise, (e0.n_substeps, 2))
+            if env._sensor_noise > 0 and stepping[i]:
+                env._draw_noise()  # into its row of self._noise
             env._bind_if_stale()
         t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
         self._run(stepping, self._table)
