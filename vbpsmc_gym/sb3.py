@@ -26,7 +26,7 @@ from vbpsmc_gym.envs.vector import VBPSMCArmVectorEnv
 
 #: The per-step info entries passed on to SB3 (callbacks and Monitor read them).
 INFO_KEYS = ("cost", "ee_speed_max", "force_max", "distance", "is_success", "sim_unstable")
-VIOLATION_KEYS = ("speed", "force", "joint_limit", "contact", "invalid_action")
+VIOLATION_KEYS = tuple(kern.VIOLATIONS)
 
 
 class SB3VecEnv(VecEnv):
@@ -88,8 +88,7 @@ class SB3VecEnv(VecEnv):
             "is_success": (r.dist < venv.envs[0].goal_tolerance).tolist(),
             "sim_unstable": (stats[:, kern.UNSTABLE] > 0).tolist(),
         }
-        counts = stats[:, [kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT, kern.INVALID]]
-        violations = counts.astype(np.int64).tolist()
+        violations = stats[:, list(kern.VIOLATION_COLUMNS)].astype(np.int64).tolist()
         infos = [
             {**dict(zip(INFO_KEYS, values, strict=True)),
              "violations": dict(zip(VIOLATION_KEYS, v, strict=True))}

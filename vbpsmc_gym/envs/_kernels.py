@@ -28,6 +28,10 @@ SPEED_THR, POWER, FORCE_BOUND = 0, 1, 2
 SPEED_MAX, FORCE_MAX, FORCE_RATIO_MAX, N_SPEED, N_FORCE, N_LIMIT = range(6)
 N_CONTACT, CONTACT_MAX, UNSTABLE, N_DONE, INVALID = range(6, 11)
 N_STATS = 11
+# info["violations"]: its keys and the stats columns they count (the step's cost is 1 if any).
+VIOLATIONS = {"speed": N_SPEED, "force": N_FORCE, "joint_limit": N_LIMIT,
+              "contact": N_CONTACT, "invalid_action": INVALID}  # fmt: skip
+VIOLATION_COLUMNS = tuple(VIOLATIONS.values())
 # Columns of a context row (int64): everything one env step needs, so that the step is a
 # one-argument call (numba's dispatch costs ~70 ns per argument, and there were 38). Addresses
 # of the env's arrays (float64 unless noted), MuJoCo's, scalars and shapes. Written by

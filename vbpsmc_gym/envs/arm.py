@@ -713,7 +713,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         d0, d1 = a0 - prev0, a1 - prev1
         reward_rate = -self.action_rate_weight * (d0 * d0 + d1 * d1)
         reward = reward_dist + reward_rate
-        violations = {
+        violations = {  # kern.VIOLATIONS spelt out: a comprehension over it costs 0.7 us
             "speed": int(n_speed),
             "force": int(n_force),
             "joint_limit": int(n_limit),

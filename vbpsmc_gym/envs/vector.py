@@ -77,8 +77,8 @@ def _finish(  # pragma: no cover - compiled
         terminated[e] = stats[e, kern.UNSTABLE] > 0
         elapsed[e] += 1
         truncated[e] = elapsed[e] >= max_steps
-        violated = stats[e, kern.INVALID] > 0
-        for k in (kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT):
+        violated = False
+        for k in kern.VIOLATION_COLUMNS:
             violated = violated or stats[e, k] > 0
         cost[e] = 1.0 if violated else 0.0
     return stats, rewards, reward_dist, reward_rate, terminated, truncated, cost
@@ -330,8 +330,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
             return entries
 
         cols = r.stats.T.copy()  # one copy of the statistics, a row per entry
-        ints = cols[[kern.N_SPEED, kern.N_FORCE, kern.N_LIMIT, kern.N_CONTACT, kern.INVALID]]
-        ints = ints.astype(np.int64)
+        ints = cols[list(kern.VIOLATION_COLUMNS)].astype(np.int64)
         # The arms' 2-vectors (position, command, proxy, goal) in one array; r's arrays are
         # this step's own.
         vec = np.empty((4, self.num_envs, 2))
@@ -343,13 +342,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
             vec[:, off] = 0.0
             for values in (r.dist, r.reward_dist, r.reward_rate, success):
                 values[off] = 0
-        violations = {
-            "speed": ints[0],
-            "force": ints[1],
-            "joint_limit": ints[2],
-            "contact": ints[3],
-            "invalid_action": ints[4],
-        }
+        violations = dict(zip(kern.VIOLATIONS, ints, strict=True))
         infos: dict[str, Any] = {
             "ee_pos": vec[0],
             "ee_speed_max": cols[kern.SPEED_MAX],
@@ -364,7 +357,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
             "reward_action_rate": r.reward_rate,
             "cost": r.cost,
             "violations": with_masks(violations),
-            "invalid_action": ints[4] > 0,
+            "invalid_action": violations["invalid_action"] > 0,
             "sim_unstable": cols[kern.UNSTABLE] > 0,
             "is_success": success,
         }
