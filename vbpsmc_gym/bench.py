@@ -110,11 +110,21 @@ def _row(t_env: float, t_raw: float, t_traj: float) -> dict[str, float]:
 
 
 def measure(
-    servo: str, space: str, steps: int = 2000, repeats: int = 5, wrapped: bool = False
+    servo: str,
+    space: str,
+    steps: int = 2000,
+    repeats: int = 5,
+    wrapped: bool = False,
+    control_dt: float = 0.02,
 ) -> dict[str, float]:
-    """Time one configuration; returns seconds per step and the ratios to raw physics."""
-    env = gym.make("VBPSMCArm-v0", servo=servo, space=space) if wrapped else None
-    base = env.unwrapped if env is not None else VBPSMCArmEnv(servo=servo, space=space)
+    """Time one configuration; returns seconds per step and the ratios to raw physics.
+
+    Raw physics is ``mj_step(nstep=n_substeps)`` from ``home`` and the replay of the env's
+    own trajectory; ``wrapped`` times the env made by ``gym.make``, with its wrappers.
+    """
+    kwargs = {"servo": servo, "space": space, "control_dt": control_dt}
+    env = gym.make("VBPSMCArm-v0", **kwargs) if wrapped else None
+    base = env.unwrapped if env is not None else VBPSMCArmEnv(**kwargs)
     stepper = env if env is not None else base
     stepper.reset(seed=0)
     actions = _actions()
@@ -136,33 +146,14 @@ def measure(
 
     run_env(200)  # warm-up: numba kernels loaded, caches hot
     run_raw(200)
-    states, controls = record_trajectory([VBPSMCArmEnv(servo=servo, space=space)], steps)
+    states, controls = record_trajectory([VBPSMCArmEnv(**kwargs)], steps)
     blocks = [lambda: run_env(steps), lambda: run_raw(steps), replay(model, states, controls)]
     return _row(*(t / steps for t in _interleaved(blocks, repeats)))
 
 
 def measure_substeps(nsub: int, steps: int, repeats: int) -> dict[str, float]:
     """VB-PSMC in task space with ``nsub`` ticks per env step, against ``mj_step(nstep=nsub)``."""
-    env = VBPSMCArmEnv(control_dt=nsub * 0.001)
-    env.reset(seed=0)
-    actions = _actions()
-
-    def run_env(n: int) -> None:
-        for i in range(n):
-            env.step(actions[(i // 25) % 50])
-
-    data = mujoco.MjData(env.model)
-    mujoco.mj_resetDataKeyframe(env.model, data, 0)
-
-    def run_raw(n: int) -> None:
-        for _ in range(n):
-            mujoco.mj_step(env.model, data, nstep=nsub)
-
-    run_env(100)
-    run_raw(100)
-    states, controls = record_trajectory([VBPSMCArmEnv(control_dt=nsub * 0.001)], steps)
-    blocks = [lambda: run_env(steps), lambda: run_raw(steps), replay(env.model, states, controls)]
-    return _row(*(t / steps for t in _interleaved(blocks, repeats)))
+    return measure("vbpsmc", "task", steps, repeats, control_dt=nsub * 0.001)
 
 
 def measure_vector(n_envs: int, steps: int, repeats: int) -> dict[str, float]:
