@@ -79,6 +79,10 @@ def test_train_then_evaluate(tmp_path: Path) -> None:
     assert all(float(r["max_servo_force"]) <= 80 * (1 + 1e-9) for r in rows)  # PSMC bounds F
     timing = json.loads((run / "timing.json").read_text())
     assert 0 < timing["env_share_of_wall_time"] < 1 and timing["env_steps"] == 2048
+    # The evaluation env's time counts too: 2 evaluations of 2 episodes of 200 steps.
+    assert timing["eval_env_steps"] == 2 * 2 * 200
+    assert 0 < timing["eval_env_seconds"] and 0 < timing["train_env_seconds"]
+    assert timing["env_seconds"] == timing["train_env_seconds"] + timing["eval_env_seconds"]
 
     out = tmp_path / "eval"
     _run(

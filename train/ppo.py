@@ -8,7 +8,8 @@ writes ``runs/VBPSMCArm-v0__vbpsmc__0/`` with ``model.zip``, ``vecnormalize.pkl`
 ``evaluations.npz`` (SB3's EvalCallback: returns, lengths and successes on a separately seeded
 eval env), ``metrics.csv`` (one row per training episode: return, success, episode cost, time
 over the speed limit, peak force), ``timing.json`` (throughput and the environment's share of
-wall time), ``checkpoints/``, TensorBoard logs and the exact arguments (``args.json``).
+wall time, training and evaluation envs together, and each apart), ``checkpoints/``,
+TensorBoard logs and the exact arguments (``args.json``).
 Hyperparameters come from ``train/hyperparams/ppo.yml`` (rl-zoo3's format, keyed by env id).
 """
 
@@ -267,7 +268,9 @@ def main(argv: list[str] | None = None) -> Path:
     timer = EnvTimer(venv)
     env = VecNormalize(timer, gamma=hp.get("gamma", 0.99)) if normalize else timer
     eval_env = make_vec_env(args.env_id, n_envs=1, seed=args.seed + 10_000, env_kwargs=env_kwargs)
-    eval_env = EnvTimer(eval_env)  # the same wrapper chain, for SB3's normalization sync
+    # The same wrapper chain as training (SB3 syncs the normalization through it), and its time
+    # is environment time too: evaluation is part of the default run.
+    eval_timer = eval_env = EnvTimer(eval_env)
     if normalize:
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False)
 
@@ -310,8 +313,11 @@ def main(argv: list[str] | None = None) -> Path:
         "wall_seconds": wall,
         "env_steps": timer.steps,
         "steps_per_second": timer.steps / wall,
-        "env_seconds": timer.seconds,
-        "env_share_of_wall_time": timer.seconds / wall,
+        "env_seconds": timer.seconds + eval_timer.seconds,
+        "env_share_of_wall_time": (timer.seconds + eval_timer.seconds) / wall,
+        "train_env_seconds": timer.seconds,
+        "eval_env_steps": eval_timer.steps,
+        "eval_env_seconds": eval_timer.seconds,
     }
     (run_dir / "timing.json").write_text(json.dumps(timing, indent=2))
     print(json.dumps({"run": str(run_dir), **timing}, indent=2))
