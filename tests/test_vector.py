@@ -83,7 +83,7 @@ def test_same_step_autoreset_reports_final_observation() -> None:
 def test_sb3_adapter_equals_dummy_vec_env() -> None:
     from stable_baselines3.common.env_util import make_vec_env
 
-    from vbpsmc_gym.sb3 import make_sb3_vec_env
+    from vbpsmc_gym.sb3 import INFO_KEYS, make_sb3_vec_env
 
     dummy, native = make_vec_env("VBPSMCArm-v0", n_envs=3), make_sb3_vec_env(3)
     dummy.seed(4)
@@ -95,8 +95,8 @@ def test_sb3_adapter_equals_dummy_vec_env() -> None:
         (o1, r1, d1, i1), (o2, r2, d2, i2) = dummy.step(actions), native.step(actions)
         assert np.array_equal(o1, o2) and np.array_equal(r1, r2) and np.array_equal(d1, d2)
         for a, b in zip(i1, i2, strict=True):
-            for key in ("cost", "is_success", "force_max", "violations"):
-                assert a[key] == b[key]
+            for key in (*INFO_KEYS, "violations"):
+                assert a[key] == b[key] and type(a[key]) is type(b[key]), key
             if "terminal_observation" in a:
                 assert np.array_equal(a["terminal_observation"], b["terminal_observation"])
                 assert a["episode"]["r"] == b["episode"]["r"]

@@ -22,11 +22,16 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from vbpsmc_gym.envs import _kernels as kern
-from vbpsmc_gym.envs.vector import VBPSMCArmVectorEnv
+from vbpsmc_gym.envs.vector import FLAG_INFO, FLOAT_INFO, VBPSMCArmVectorEnv
 
 #: The per-step info entries passed on to SB3 (callbacks and Monitor read them).
 INFO_KEYS = ("cost", "ee_speed_max", "force_max", "distance", "is_success", "sim_unstable")
 VIOLATION_KEYS = tuple(kern.VIOLATIONS)
+_FLOAT_KEYS = tuple(k for k in INFO_KEYS if k in FLOAT_INFO)
+_FLOAT_ROWS = tuple(FLOAT_INFO.index(k) for k in _FLOAT_KEYS)
+_FLAG_KEYS = tuple(k for k in INFO_KEYS if k in FLAG_INFO)
+_FLAG_ROWS = tuple(FLAG_INFO.index(k) for k in _FLAG_KEYS)
+_KEYS = _FLOAT_KEYS + _FLAG_KEYS
 
 
 class SB3VecEnv(VecEnv):
@@ -79,26 +84,20 @@ class SB3VecEnv(VecEnv):
         r = venv._advance(self._actions)
         obs, rewards = r.obs, r.rewards
         dones = r.terminated | r.truncated
-        stats = r.stats
-        columns = {
-            "cost": r.cost.tolist(),
-            "ee_speed_max": stats[:, kern.SPEED_MAX].tolist(),
-            "force_max": stats[:, kern.FORCE_MAX].tolist(),
-            "distance": r.dist.tolist(),
-            "is_success": (r.dist < venv.envs[0].goal_tolerance).tolist(),
-            "sim_unstable": (stats[:, kern.UNSTABLE] > 0).tolist(),
-        }
-        violations = stats[:, list(kern.VIOLATION_COLUMNS)].astype(np.int64).tolist()
+        # Per arm: the float entries, then the flags, then the violation counts (a row each).
+        floats = r.fl[list(_FLOAT_ROWS)].T.tolist()
+        flags = r.flags[list(_FLAG_ROWS)].T.tolist()
         infos = [
-            {**dict(zip(INFO_KEYS, values, strict=True)),
-             "violations": dict(zip(VIOLATION_KEYS, v, strict=True))}
-            for *values, v in zip(*(columns[k] for k in INFO_KEYS), violations, strict=True)
-        ]  # fmt: skip
+            dict(
+                zip(_KEYS, f + b, strict=True), violations=dict(zip(VIOLATION_KEYS, v, strict=True))
+            )
+            for f, b, v in zip(floats, flags, r.ints.T.tolist(), strict=True)
+        ]
         rewards_list = rewards.tolist()
         for i in range(self.num_envs):
             self._returns[i] += rewards_list[i]
             self._lengths[i] += 1
-        if dones.any():
+        if np.count_nonzero(dones):
             final_obs, _ = venv._reset_done(dones, obs)
             for i in np.flatnonzero(dones):
                 d = infos[i]

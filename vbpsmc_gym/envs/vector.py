@@ -19,6 +19,7 @@ envs, or more cores than one process uses well.
 
 from __future__ import annotations
 
+import functools
 import math
 import operator
 from collections.abc import Sequence
@@ -53,35 +54,66 @@ def run_batch_serial(active, table):  # pragma: no cover - compiled
             kern.run_row(table[e])
 
 
+#: The float entries of the batched ``info``, in the rows of :func:`_finish`'s ``fl`` block.
+FLOAT_INFO = ("ee_speed_max", "force_max", "force_ratio_max", "contact_force_max", "distance",
+              "reward_dist", "reward_action_rate", "cost")  # fmt: skip
+#: The bool entries, in the rows of its ``flags`` block.
+FLAG_INFO = ("invalid_action", "sim_unstable", "is_success")
+_INVALID_ROW = tuple(kern.VIOLATIONS).index("invalid_action")
+
+
 @njit(cache=True)
 def _finish(  # pragma: no cover - compiled
-    stepping, step_stats, act, prev, dist, dist_weight, rate_weight, elapsed, max_steps
+    stepping, step_stats, act, prev, dist, dist_weight, rate_weight, elapsed, max_steps,
+    goal_tol, obs, pairs,
 ):  # fmt: skip
-    """Rewards, terminations and costs of a batch step: the single env's arithmetic per arm.
+    """Rewards, terminations and the batched ``info`` of a step: the single env's arithmetic.
 
-    Arms not stepping (reset instead) get zeros; ``elapsed`` advances for the others.
+    Returns ``stats`` (the step statistics), ``rewards``, ``terminated``, ``truncated`` and the
+    info's entries as blocks with a row per entry: ``fl`` (:data:`FLOAT_INFO`), ``ints`` (the
+    violation counts, ``_kernels.VIOLATIONS``), ``flags`` (:data:`FLAG_INFO`) and ``vec``
+    (end-effector position, command, proxy and goal, each ``(n, 2)``). Arms not stepping (reset
+    instead) get zeros everywhere, as in ``SyncVectorEnv``; ``elapsed`` advances for the others.
     """
     n = stepping.shape[0]
     stats = np.zeros_like(step_stats)
-    rewards, reward_dist, reward_rate = np.zeros(n), np.zeros(n), np.zeros(n)
+    rewards = np.zeros(n)
     terminated, truncated = np.zeros(n, np.bool_), np.zeros(n, np.bool_)
-    cost = np.zeros(n)
+    fl = np.zeros((len(FLOAT_INFO), n))
+    ints = np.zeros((len(kern.VIOLATION_COLUMNS), n), np.int64)
+    flags = np.zeros((len(FLAG_INFO), n), np.bool_)
+    vec = np.zeros((4, n, 2))
     for e in range(n):
-        reward_dist[e] = -dist_weight * dist[e]
-        d0, d1 = act[e, 0] - prev[e, 0], act[e, 1] - prev[e, 1]  # 0 if the action was invalid
-        reward_rate[e] = -rate_weight * (d0 * d0 + d1 * d1)
         if not stepping[e]:
             continue
         stats[e] = step_stats[e]
-        rewards[e] = reward_dist[e] + reward_rate[e]
+        reward_dist = -dist_weight * dist[e]
+        d0, d1 = act[e, 0] - prev[e, 0], act[e, 1] - prev[e, 1]  # 0 if the action was invalid
+        reward_rate = -rate_weight * (d0 * d0 + d1 * d1)
+        rewards[e] = reward_dist + reward_rate
         terminated[e] = stats[e, kern.UNSTABLE] > 0
         elapsed[e] += 1
         truncated[e] = elapsed[e] >= max_steps
         violated = False
-        for k in kern.VIOLATION_COLUMNS:
+        for j, k in enumerate(kern.VIOLATION_COLUMNS):
+            ints[j, e] = np.int64(stats[e, k])
             violated = violated or stats[e, k] > 0
-        cost[e] = 1.0 if violated else 0.0
-    return stats, rewards, reward_dist, reward_rate, terminated, truncated, cost
+        fl[0, e] = stats[e, kern.SPEED_MAX]  # the rows in FLOAT_INFO's order
+        fl[1, e] = stats[e, kern.FORCE_MAX]
+        fl[2, e] = stats[e, kern.FORCE_RATIO_MAX]
+        fl[3, e] = stats[e, kern.CONTACT_MAX]
+        fl[4, e] = dist[e]
+        fl[5, e] = reward_dist
+        fl[6, e] = reward_rate
+        fl[7, e] = 1.0 if violated else 0.0
+        flags[0, e] = ints[_INVALID_ROW, e] > 0  # FLAG_INFO's order
+        flags[1, e] = terminated[e]
+        flags[2, e] = dist[e] < goal_tol
+        for j in range(2):
+            vec[0, e, j] = obs[e, j]  # obs[0:2] is the end-effector position
+            for r in range(3):
+                vec[1 + r, e, j] = pairs[r, e, j]
+    return stats, rewards, terminated, truncated, fl, ints, flags, vec
 
 
 class _Advance(NamedTuple):
@@ -93,16 +125,22 @@ class _Advance(NamedTuple):
     truncated: np.ndarray
     stepping: np.ndarray  # False: the arm was reset instead (NEXT_STEP autoreset)
     stats: np.ndarray  # the step statistics (_kernels' columns), 0 where not stepping
-    dist: np.ndarray
-    reward_dist: np.ndarray
-    reward_rate: np.ndarray
-    cost: np.ndarray
+    fl: np.ndarray  # the info's float entries (FLOAT_INFO rows), 0 where not stepping
+    ints: np.ndarray  # the violation counts (_kernels.VIOLATIONS rows)
+    flags: np.ndarray  # the info's bool entries (FLAG_INFO rows)
+    vec: np.ndarray  # end-effector position, command, proxy, goal: (4, n, 2)
     faults: dict[str, np.ndarray]  # per event: whether it was active (the wrappers' flags)
     reset_infos: dict[int, dict[str, Any]]
     t0: np.ndarray | None  # the arms' times before the step, where substeps are recorded
 
 
 _NEEDS_RESET = operator.attrgetter("_needs_reset")
+
+
+@functools.cache
+def _mask_keys(keys: tuple[str, ...]) -> tuple[str, ...]:
+    """Gymnasium's ``"_key"`` names of an info's keys (the same few sets every step)."""
+    return tuple(f"_{k}" for k in keys)
 
 
 def _events_of(env: gym.Env) -> list[Any]:
@@ -251,7 +289,8 @@ class VBPSMCArmVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
         stepping = ~self._autoreset
         reset_infos: dict[int, dict[str, Any]] = {}
-        if self._autoreset.any():
+        # np.count_nonzero: ndarray.any() goes through Python and costs ~1 us a call here.
+        if np.count_nonzero(self._autoreset):
             for i in np.flatnonzero(self._autoreset):
                 _, reset_infos[i] = self._reset_env(int(i), None, None)  # obs: its row of _obs
         envs = self.envs
@@ -281,11 +320,11 @@ class VBPSMCArmVectorEnv(VectorEnv):
         dist = np.array(list(map(math.hypot, *diff)))
         # Statistics of the arms that stepped; for those reset instead every entry is 0 (and
         # masked out of the info, as in SyncVectorEnv).
-        stats, rewards, reward_dist, reward_rate, terminated, truncated, cost = _finish(
+        stats, rewards, terminated, truncated, fl, ints, flags, vec = _finish(
             stepping, self._stats, self._act, prev, dist, e0.dist_weight, e0.action_rate_weight,
-            self._elapsed, self.max_episode_steps,
+            self._elapsed, self.max_episode_steps, e0.goal_tolerance, self._obs, self._pairs,
         )  # fmt: skip
-        if terminated.any():  # diverged: the arm must be reset
+        if np.count_nonzero(terminated):  # diverged: the arm must be reset
             for i in np.flatnonzero(terminated):
                 envs[i]._needs_reset = True
         faults = {event.name: np.zeros(self.num_envs, np.bool_) for event in events[0]}
@@ -296,8 +335,8 @@ class VBPSMCArmVectorEnv(VectorEnv):
                 for event in reversed(events[i]):
                     faults[event.name][i] = event.after_step(arm)
         obs = self._obs.copy()
-        return _Advance(obs, rewards, terminated, truncated, stepping, stats, dist, reward_dist,
-                        reward_rate, cost, faults, reset_infos, t0)  # fmt: skip
+        return _Advance(obs, rewards, terminated, truncated, stepping, stats, fl, ints, flags, vec,
+                        faults, reset_infos, t0)  # fmt: skip
 
     def _reset_done(self, done: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, dict]:
         """Reset the arms in ``done`` now (SAME_STEP): their final observations, reset infos."""
@@ -322,57 +361,36 @@ class VBPSMCArmVectorEnv(VectorEnv):
         shared.flags.writeable = False
 
         def with_masks(entries: dict[str, Any]) -> dict[str, Any]:
-            keys = [f"_{k}" for k in entries]
+            keys = _mask_keys(tuple(entries))
             if r.reset_infos:
                 entries.update({k: mask.copy() for k in keys})
             else:
                 entries.update(dict.fromkeys(keys, shared))
             return entries
 
-        cols = r.stats.T.copy()  # one copy of the statistics, a row per entry
-        ints = cols[list(kern.VIOLATION_COLUMNS)].astype(np.int64)
-        # The arms' 2-vectors (position, command, proxy, goal) in one array; r's arrays are
-        # this step's own.
-        vec = np.empty((4, self.num_envs, 2))
-        vec[0] = self._obs[:, 0:2]
-        vec[1:] = self._pairs
-        success = r.dist < e0.goal_tolerance
-        if not mask.all():  # zeros for the arms that were reset instead, as SyncVectorEnv
-            off = ~mask
-            vec[:, off] = 0.0
-            for values in (r.dist, r.reward_dist, r.reward_rate, success):
-                values[off] = 0
-        violations = dict(zip(kern.VIOLATIONS, ints, strict=True))
+        # The entries are rows of the step's own blocks (see _finish).
+        vec = r.vec
         infos: dict[str, Any] = {
             "ee_pos": vec[0],
-            "ee_speed_max": cols[kern.SPEED_MAX],
-            "force_max": cols[kern.FORCE_MAX],
-            "force_ratio_max": cols[kern.FORCE_RATIO_MAX],
-            "contact_force_max": cols[kern.CONTACT_MAX],
             "command": vec[1],
             "proxy": vec[2],
             "goal": vec[3],
-            "distance": r.dist,
-            "reward_dist": r.reward_dist,
-            "reward_action_rate": r.reward_rate,
-            "cost": r.cost,
-            "violations": with_masks(violations),
-            "invalid_action": violations["invalid_action"] > 0,
-            "sim_unstable": cols[kern.UNSTABLE] > 0,
-            "is_success": success,
+            **dict(zip(FLOAT_INFO, r.fl, strict=True)),
+            "violations": with_masks(dict(zip(kern.VIOLATIONS, r.ints, strict=True))),
+            **dict(zip(FLAG_INFO, r.flags, strict=True)),
         }
         if r.faults:
             infos["faults"] = with_masks(r.faults)
         if e0.record_substeps:
             infos["substeps"] = with_masks(self._substeps(r.t0, mask))
         infos = with_masks(infos)
-        if not mask.any():  # every arm was reset: only the reset infos, as SyncVectorEnv
+        if not np.count_nonzero(mask):  # every arm reset: only the reset infos, as SyncVectorEnv
             infos = {}
         for i, info in r.reset_infos.items():
             infos = self._add_info(infos, info, i)
 
         obs, done = r.obs, r.terminated | r.truncated
-        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and done.any():
+        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and np.count_nonzero(done):
             # Gymnasium's SAME_STEP: the final observation and info of the ended episodes go
             # to info["final_obs"] / info["final_info"], the reset ones take their place.
             final_obs, reset_infos = self._reset_done(done, obs)
