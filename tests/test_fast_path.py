@@ -211,3 +211,49 @@ def test_replaced_mjdata_is_stepped_not_the_old_one() -> None:
     assert old.time == old_time and np.array_equal(old.qpos, old_qpos)  # left alone
     assert saved.time == pytest.approx(saved_time + env.dt)  # the new data was stepped
     assert np.array_equal(obs[0:2], np.clip(saved.site_xpos[env._site_id, :2], -0.7, 0.7))
+
+
+def _trajectory(env: gym.Env, seed: int, actions: np.ndarray) -> list:
+    out = [env.reset(seed=seed)[0]]
+    for a in actions:
+        obs, reward, *_, info = env.step(a)
+        out += [obs, reward, info["force_max"]]
+    return out
+
+
+def test_interleaved_envs_in_one_process_step_as_each_alone() -> None:
+    """No process-global state: envs of different servos stepped in turn keep their own runs."""
+    actions = np.random.default_rng(3).uniform(-1, 1, (40, 2)).astype(np.float32)
+    kwargs = [{"servo": "vbpsmc"}, {"servo": "pid", "space": "joint"}, {"servo": "psmc"}]
+    alone = [_trajectory(gym.make("VBPSMCArm-v0", **kw), i, actions) for i, kw in enumerate(kwargs)]
+    envs = [gym.make("VBPSMCArm-v0", **kw) for kw in kwargs]
+    together: list[list] = [[env.reset(seed=i)[0]] for i, env in enumerate(envs)]
+    for a in actions:
+        for env, out in zip(envs, together, strict=True):
+            obs, reward, *_, info = env.step(a)
+            out += [obs, reward, info["force_max"]]
+    for a, b in zip(alone, together, strict=True):
+        for x, y in zip(a, b, strict=True):
+            assert np.array_equal(x, y)
+
+
+@pytest.mark.slow
+def test_subproc_vec_env_equals_dummy_vec_env() -> None:
+    """The compiled step in worker processes (SB3's SubprocVecEnv) gives the same numbers."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    actions = np.random.default_rng(4).uniform(-1, 1, (30, 2, 2)).astype(np.float32)
+    dummy = make_vec_env("VBPSMCArm-v0", n_envs=2, seed=5)
+    # "module:id" makes the fresh worker processes import vbpsmc_gym (which registers the id).
+    subproc = make_vec_env("vbpsmc_gym:VBPSMCArm-v0", n_envs=2, seed=5, vec_env_cls=SubprocVecEnv,
+                           vec_env_kwargs={"start_method": "spawn"})  # fmt: skip
+    try:
+        assert np.array_equal(dummy.reset(), subproc.reset())
+        for a in actions:
+            (o1, r1, d1, i1), (o2, r2, d2, i2) = dummy.step(a), subproc.step(a)
+            assert np.array_equal(o1, o2) and np.array_equal(d1, d2)
+            assert np.array_equal(r1, r2.astype(np.float32))  # DummyVecEnv keeps float32
+            assert [i["force_max"] for i in i1] == [i["force_max"] for i in i2]
+    finally:
+        subproc.close()
