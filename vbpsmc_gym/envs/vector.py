@@ -19,7 +19,6 @@ envs, or more cores than one process uses well.
 
 from __future__ import annotations
 
-import functools
 import math
 import operator
 from collections.abc import Sequence
@@ -60,23 +59,24 @@ FLOAT_INFO = ("ee_speed_max", "force_max", "force_ratio_max", "contact_force_max
 #: The bool entries, in the rows of its ``flags`` block.
 FLAG_INFO = ("invalid_action", "sim_unstable", "is_success")
 _INVALID_ROW = tuple(kern.VIOLATIONS).index("invalid_action")
+_CONTACT_ROW = FLOAT_INFO.index("contact_force_max")
 
 
 @njit(cache=True)
 def _finish(  # pragma: no cover - compiled
-    stepping, step_stats, act, prev, dist, dist_weight, rate_weight, elapsed, max_steps,
-    goal_tol, obs, pairs,
+    stepping, stats, act, prev, dist, dist_weight, rate_weight, elapsed, max_steps, goal_tol,
+    obs, pairs,
 ):  # fmt: skip
     """Rewards, terminations and the batched ``info`` of a step: the single env's arithmetic.
 
-    Returns ``stats`` (the step statistics), ``rewards``, ``terminated``, ``truncated`` and the
-    info's entries as blocks with a row per entry: ``fl`` (:data:`FLOAT_INFO`), ``ints`` (the
-    violation counts, ``_kernels.VIOLATIONS``), ``flags`` (:data:`FLAG_INFO`) and ``vec``
-    (end-effector position, command, proxy and goal, each ``(n, 2)``). Arms not stepping (reset
-    instead) get zeros everywhere, as in ``SyncVectorEnv``; ``elapsed`` advances for the others.
+    ``stats`` holds every arm's step statistics (``_kernels``' columns). Returns ``rewards``,
+    ``terminated``, ``truncated`` and the info's entries as blocks with a row per entry: ``fl``
+    (:data:`FLOAT_INFO`), ``ints`` (the violation counts, ``_kernels.VIOLATIONS``), ``flags``
+    (:data:`FLAG_INFO`) and ``vec`` (end-effector position, command, proxy and goal, each
+    ``(n, 2)``). Arms not stepping (reset instead) get zeros everywhere, as in
+    ``SyncVectorEnv``; ``elapsed`` advances for the others.
     """
     n = stepping.shape[0]
-    stats = np.zeros_like(step_stats)
     rewards = np.zeros(n)
     terminated, truncated = np.zeros(n, np.bool_), np.zeros(n, np.bool_)
     fl = np.zeros((len(FLOAT_INFO), n))
@@ -86,7 +86,6 @@ def _finish(  # pragma: no cover - compiled
     for e in range(n):
         if not stepping[e]:
             continue
-        stats[e] = step_stats[e]
         reward_dist = -dist_weight * dist[e]
         d0, d1 = act[e, 0] - prev[e, 0], act[e, 1] - prev[e, 1]  # 0 if the action was invalid
         reward_rate = -rate_weight * (d0 * d0 + d1 * d1)
@@ -113,7 +112,7 @@ def _finish(  # pragma: no cover - compiled
             vec[0, e, j] = obs[e, j]  # obs[0:2] is the end-effector position
             for r in range(3):
                 vec[1 + r, e, j] = pairs[r, e, j]
-    return stats, rewards, terminated, truncated, fl, ints, flags, vec
+    return rewards, terminated, truncated, fl, ints, flags, vec
 
 
 class _Advance(NamedTuple):
@@ -124,7 +123,6 @@ class _Advance(NamedTuple):
     terminated: np.ndarray
     truncated: np.ndarray
     stepping: np.ndarray  # False: the arm was reset instead (NEXT_STEP autoreset)
-    stats: np.ndarray  # the step statistics (_kernels' columns), 0 where not stepping
     fl: np.ndarray  # the info's float entries (FLOAT_INFO rows), 0 where not stepping
     ints: np.ndarray  # the violation counts (_kernels.VIOLATIONS rows)
     flags: np.ndarray  # the info's bool entries (FLAG_INFO rows)
@@ -135,12 +133,6 @@ class _Advance(NamedTuple):
 
 
 _NEEDS_RESET = operator.attrgetter("_needs_reset")
-
-
-@functools.cache
-def _mask_keys(keys: tuple[str, ...]) -> tuple[str, ...]:
-    """Gymnasium's ``"_key"`` names of an info's keys (the same few sets every step)."""
-    return tuple(f"_{k}" for k in keys)
 
 
 def _events_of(env: gym.Env) -> list[Any]:
@@ -318,9 +310,9 @@ class VBPSMCArmVectorEnv(VectorEnv):
         # math.hypot, as the single env (numpy's hypot may differ in the last bit).
         diff = (self._obs[:, 0:2] - self._goal).T.tolist()
         dist = np.array(list(map(math.hypot, *diff)))
-        # Statistics of the arms that stepped; for those reset instead every entry is 0 (and
-        # masked out of the info, as in SyncVectorEnv).
-        stats, rewards, terminated, truncated, fl, ints, flags, vec = _finish(
+        # Rewards and info entries of the arms that stepped; for those reset instead every
+        # entry is 0 (and masked out of the info, as in SyncVectorEnv).
+        rewards, terminated, truncated, fl, ints, flags, vec = _finish(
             stepping, self._stats, self._act, prev, dist, e0.dist_weight, e0.action_rate_weight,
             self._elapsed, self.max_episode_steps, e0.goal_tolerance, self._obs, self._pairs,
         )  # fmt: skip
@@ -329,14 +321,14 @@ class VBPSMCArmVectorEnv(VectorEnv):
                 envs[i]._needs_reset = True
         faults = {event.name: np.zeros(self.num_envs, np.bool_) for event in events[0]}
         if events[0]:
-            contact = stats[:, kern.CONTACT_MAX].tolist()
+            contact = fl[_CONTACT_ROW].tolist()
             for i in np.flatnonzero(stepping):
                 arm = {"contact_force_max": contact[i]}  # what after_step reads of the info
                 for event in reversed(events[i]):
                     faults[event.name][i] = event.after_step(arm)
         obs = self._obs.copy()
-        return _Advance(obs, rewards, terminated, truncated, stepping, stats, fl, ints, flags, vec,
-                        faults, reset_infos, t0)  # fmt: skip
+        return _Advance(obs, rewards, terminated, truncated, stepping, fl, ints, flags, vec, faults,
+                        reset_infos, t0)  # fmt: skip
 
     def _reset_done(self, done: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, dict]:
         """Reset the arms in ``done`` now (SAME_STEP): their final observations, reset infos."""
@@ -361,7 +353,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         shared.flags.writeable = False
 
         def with_masks(entries: dict[str, Any]) -> dict[str, Any]:
-            keys = _mask_keys(tuple(entries))
+            keys = [f"_{k}" for k in entries]
             if r.reset_infos:
                 entries.update({k: mask.copy() for k in keys})
             else:
