@@ -12,6 +12,13 @@
   <!-- 1 ms: the servo of the paper (Kikuuwe et al.) runs at T = 0.001 s. -->
   <option timestep="0.001" integrator="implicitfast"/>
 
+  <!--
+    The scene's size for visualisation (free camera, clipping planes, shadows): the arm (reach
+    0.6 m) and the floor around it. Given explicitly, because MuJoCo would compute it from
+    every body, the obstacle parked 10 m away included.
+  -->
+  <statistic center="0 0.25 0.1" extent="1"/>
+
   <visual>
     <global offwidth="640" offheight="480"/>
   </visual>
@@ -83,9 +90,13 @@
 
     <!--
       Obstacle for contact events: a mocap box that only the arm collides with.
-      Parked 1 m below the arm's plane (out of reach) until an env places it.
+      Parked in the arm's plane 10 m away (out of reach and out of the top camera's view) until
+      an env places it. In the plane, not below it: MuJoCo's broadphase diagonalises the
+      covariance of all body geom positions at every step (mju_eig3), and with the parked box
+      far out along x that converges in fewer iterations whatever the arm's configuration:
+      the physics of an env step costs ~9% less than with the box 1 m below the arm (make bench).
     -->
-    <body name="obstacle" mocap="true" pos="0 0 -1">
+    <body name="obstacle" mocap="true" pos="10 0 0.1">
       <geom name="obstacle" type="box" size="0.02 0.1 0.05" contype="1" conaffinity="0"
         rgba="0.8 0.2 0.2 1"/>
     </body>
@@ -108,6 +119,6 @@
 
   <keyframe>
     <!-- End effector at the workspace centre (0, 0.375) m, elbow at 1.7913 rad. -->
-    <key name="home" qpos="0.675132 1.791330" mpos="0 0.375 0.1 0 0 -1"/>
+    <key name="home" qpos="0.675132 1.791330" mpos="0 0.375 0.1 10 0 0.1"/>
   </keyframe>
 </mujoco>
