@@ -143,6 +143,27 @@ def test_home_keyframe_at_workspace_centre(model: mujoco.MjModel) -> None:
     np.testing.assert_allclose(d.mocap_pos[goal, :2], CENTRE, atol=1e-4)
 
 
+def test_obstacle_is_parked_in_the_plane_out_of_reach_and_view(model: mujoco.MjModel) -> None:
+    # In the arm's plane (which keeps MuJoCo's broadphase cheap, see models/README.md), far
+    # beyond the arm's reach and outside the top camera's view, at home and where envs park it.
+    d = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, d, _id(model, mujoco.mjtObj.mjOBJ_KEY, "home"))
+    mujoco.mj_forward(model, d)
+    body = _id(model, mujoco.mjtObj.mjOBJ_BODY, "obstacle")
+    parked = d.mocap_pos[model.body_mocapid[body]]
+    np.testing.assert_array_equal(parked, model.body_pos[body])  # keyframe = default
+    base = d.xpos[_id(model, mujoco.mjtObj.mjOBJ_BODY, "base")]
+    assert parked[2] == base[2]
+    assert np.linalg.norm(parked[:2] - base[:2]) > 5.0  # reach 0.6 m
+    cam = _id(model, mujoco.mjtObj.mjOBJ_CAMERA, "top")
+    height = d.cam_xpos[cam, 2] - parked[2]
+    half_view = height * math.tan(math.radians(model.cam_fovy[cam] / 2)) * 640 / 480
+    assert np.linalg.norm(parked[:2] - d.cam_xpos[cam, :2]) > 2 * half_view
+    assert d.ncon == 0
+    # The visualisation's size is the arm's, not stretched to the parked obstacle.
+    assert model.stat.extent < 2.0
+
+
 def test_link_lengths_and_forward_kinematics(model: mujoco.MjModel) -> None:
     """The analytic 2-link kinematics (l1 = l2 = 0.3) used by the tests is the model's."""
     d = mujoco.MjData(model)
