@@ -24,10 +24,11 @@ from vbpsmc_gym.servos.kernels import tick
 # fcfg: float configuration: [speed threshold, power, force bounds (n), joint lows (nj),
 # joint highs (nj), ctrl lows (nj), ctrl highs (nj), command lows (n), command half-ranges (n)].
 SPEED_THR, POWER, FORCE_BOUND = 0, 1, 2
-# stats: per env step.
+# stats: per env step. RATE, DX, DY are the inputs of the rewards: the squared change of the
+# action and the end effector's offset from the goal (the env takes math.hypot of it).
 SPEED_MAX, FORCE_MAX, FORCE_RATIO_MAX, N_SPEED, N_FORCE, N_LIMIT = range(6)
-N_CONTACT, CONTACT_MAX, UNSTABLE, N_DONE, INVALID = range(6, 11)
-N_STATS = 11
+N_CONTACT, CONTACT_MAX, UNSTABLE, N_DONE, INVALID, RATE, DX, DY = range(6, 14)
+N_STATS = 14
 # info["violations"]: its keys and the stats columns they count (the step's cost is 1 if any).
 VIOLATIONS = {"speed": N_SPEED, "force": N_FORCE, "joint_limit": N_LIMIT,
               "contact": N_CONTACT, "invalid_action": INVALID}  # fmt: skip
@@ -113,17 +114,22 @@ def apply_action(a_in, action, cmd, fcfg, stats, nj):  # pragma: no cover - comp
 
     ``cmd = low + (action + 1) · half`` (the ranges in ``fcfg``). A non-finite action is not
     applied: ``action`` and ``cmd`` keep the last valid values and ``stats[INVALID] = 1``.
+    ``stats[RATE]`` receives the squared change of the applied action (0 if not applied).
     """
     n = cmd.shape[0]
     valid = True
     for j in range(n):
         valid = valid and np.isfinite(a_in[j])
+    rate = 0.0
     if valid:
         lo = FORCE_BOUND + n + 4 * nj
         for j in range(n):
             a = min(max(a_in[j], -1.0), 1.0)
+            d = a - action[j]
+            rate += d * d
             action[j] = a
             cmd[j] = fcfg[lo + j] + (a + 1.0) * fcfg[lo + n + j]
+    stats[RATE] = rate
     stats[INVALID] = 0.0 if valid else 1.0
 
 
@@ -312,7 +318,8 @@ def run_substeps(  # pragma: no cover - compiled
     The policy's action ``a_in`` first becomes the held command (:func:`apply_action`). Stops
     early, with ``stats[UNSTABLE] = 1``, as soon as MuJoCo reports a diverged state;
     ``stats[N_DONE]`` holds the number of ticks run. Finally writes the observation of the new
-    state into ``obs`` and the proxy ``p_s(k) = p(k) + ∇a(k)/T`` (eq. 14e) into ``proxy``.
+    state into ``obs``, the proxy ``p_s(k) = p(k) + ∇a(k)/T`` (eq. 14e) into ``proxy`` and the
+    end effector's offset from the goal into ``stats[DX]``, ``stats[DY]``.
     """
     stats[:] = 0.0
     apply_action(a_in, action, cmd, fcfg, stats, jacp.shape[1])
@@ -324,6 +331,8 @@ def run_substeps(  # pragma: no cover - compiled
     for j in range(proxy.shape[0]):
         proxy[j] = st[2, j] + st[1, j] / prm[3, j]
     observe(xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low, obs_high, jacp, obs)
+    stats[DX] = obs[0] - goal[0]  # obs[0:2]: the end-effector position
+    stats[DY] = obs[1] - goal[1]
 
 
 @njit(cache=True)

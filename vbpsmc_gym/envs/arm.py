@@ -687,7 +687,6 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             action = np.asarray(action, dtype=np.float64)
         if action.shape != (2,):
             raise ValueError(f"action must have shape (2,), got {action.shape}")
-        prev0, prev1 = self._action.tolist()
         self._act_in[:] = action  # clipped, mapped and checked by the compiled step
         record = self.record_substeps
         t0 = self.data.time if record else 0.0
@@ -703,15 +702,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             self._run_substeps_python()
         obs = self._obs
         (speed_max, force_max, ratio_max, n_speed, n_force, n_limit, n_contact, contact_max,
-         unstable, n_done, invalid) = self._stats.tolist()  # fmt: skip
+         unstable, n_done, invalid, rate, dx, dy) = self._stats.tolist()  # fmt: skip
         unstable, invalid = bool(unstable), bool(invalid)
-        a0, a1 = self._action.tolist()  # the previous action if this one was invalid
-        x, y = self._obs_ee.tolist()  # obs[0:2] is the end-effector position
-        g0, g1 = self._goal.tolist()
-        dist = math.hypot(x - g0, y - g1)
+        dist = math.hypot(dx, dy)  # (dx, dy): end effector - goal
         reward_dist = -self.dist_weight * dist
-        d0, d1 = a0 - prev0, a1 - prev1
-        reward_rate = -self.action_rate_weight * (d0 * d0 + d1 * d1)
+        reward_rate = -self.action_rate_weight * rate  # rate: |Δaction|², 0 if invalid
         reward = reward_dist + reward_rate
         violations = {  # kern.VIOLATIONS spelt out: a comprehension over it costs 0.7 us
             "speed": int(n_speed),
@@ -785,6 +780,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         space = self.observation_space
         kern.observe(xpos, xanchor, xaxis, qpos, qvel, self._idx, self._goal, self._action,
                      space.low, space.high, self._jacp, self._obs)  # fmt: skip
+        stats[kern.DX], stats[kern.DY] = self._obs[0] - self._goal[0], self._obs[1] - self._goal[1]
 
     # ---------------------------------------------------------------------------- render
     def render(self) -> np.ndarray | None:

@@ -64,8 +64,7 @@ _CONTACT_ROW = FLOAT_INFO.index("contact_force_max")
 
 @njit(cache=True)
 def _finish(  # pragma: no cover - compiled
-    stepping, stats, act, prev, dist, dist_weight, rate_weight, elapsed, max_steps, goal_tol,
-    obs, pairs,
+    stepping, stats, dist, dist_weight, rate_weight, elapsed, max_steps, goal_tol, obs, pairs,
 ):  # fmt: skip
     """Rewards, terminations and the batched ``info`` of a step: the single env's arithmetic.
 
@@ -87,8 +86,7 @@ def _finish(  # pragma: no cover - compiled
         if not stepping[e]:
             continue
         reward_dist = -dist_weight * dist[e]
-        d0, d1 = act[e, 0] - prev[e, 0], act[e, 1] - prev[e, 1]  # 0 if the action was invalid
-        reward_rate = -rate_weight * (d0 * d0 + d1 * d1)
+        reward_rate = -rate_weight * stats[e, kern.RATE]  # |Δaction|², 0 if invalid
         rewards[e] = reward_dist + reward_rate
         terminated[e] = stats[e, kern.UNSTABLE] > 0
         elapsed[e] += 1
@@ -290,7 +288,6 @@ class VBPSMCArmVectorEnv(VectorEnv):
             raise RuntimeError("call reset() before step()")
 
         # The compiled step clips, maps and checks every arm's action, as the single env's.
-        prev = self._act.copy()
         self._act_in[:] = actions
         events = self._events
         if events[0]:
@@ -307,14 +304,14 @@ class VBPSMCArmVectorEnv(VectorEnv):
         t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
         self._run(stepping, self._table)
 
-        # math.hypot, as the single env (numpy's hypot may differ in the last bit).
-        diff = (self._obs[:, 0:2] - self._goal).T.tolist()
-        dist = np.array(list(map(math.hypot, *diff)))
+        # math.hypot of the end effector's offsets from the goals, as the single env (numpy's
+        # hypot may differ in the last bit).
+        dist = np.array(list(map(math.hypot, *self._stats[:, kern.DX : kern.DY + 1].T.tolist())))
         # Rewards and info entries of the arms that stepped; for those reset instead every
         # entry is 0 (and masked out of the info, as in SyncVectorEnv).
         rewards, terminated, truncated, fl, ints, flags, vec = _finish(
-            stepping, self._stats, self._act, prev, dist, e0.dist_weight, e0.action_rate_weight,
-            self._elapsed, self.max_episode_steps, e0.goal_tolerance, self._obs, self._pairs,
+            stepping, self._stats, dist, e0.dist_weight, e0.action_rate_weight, self._elapsed,
+            self.max_episode_steps, e0.goal_tolerance, self._obs, self._pairs,
         )  # fmt: skip
         if np.count_nonzero(terminated):  # diverged: the arm must be reset
             for i in np.flatnonzero(terminated):
