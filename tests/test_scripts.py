@@ -13,8 +13,13 @@ def test_bench_writes_every_table(tmp_path: Path) -> None:
     bench.main(["--steps", "20", "--repeats", "1", "--servos", "vbpsmc", "--spaces", "task",
                 "--substeps", "10", "--num-envs", "2", "--json", str(out)])  # fmt: skip
     rows = json.loads(out.read_text())
-    assert {r["table"] for r in rows} == {"single", "substeps", "vector", "no_timers"}
-    assert all(r["ratio"] > 0 and r["ratio_same_trajectory"] > 0 for r in rows)
+    tables = {"single", "substeps", "vector", "no_timers", "breakdown"}
+    assert {r["table"] for r in rows} == tables
+    ratios = [r for r in rows if r["table"] != "breakdown"]
+    assert all(r["ratio"] > 0 and r["ratio_same_trajectory"] > 0 for r in ratios)
+    (parts,) = [r for r in rows if r["table"] == "breakdown"]
+    # without physics the compiled step is cheaper than with it
+    assert 0 < parts["servo_and_bookkeeping_us"] < parts["compiled_step_us"]
     # the timers were switched back on
     import vbpsmc_gym
 

@@ -6,7 +6,10 @@
    ``mujoco.mj_step(model, data, nstep=n_substeps)``, for every servo and space;
 2. the same for 10, 20 and 50 substeps per step (``control_dt`` 0.01, 0.02, 0.05 s);
 3. the native vector env of N = 1, 4, 16, 64 arms (time per arm and step) against MuJoCo's
-   multithreaded ``mujoco.batch.Batch`` stepping the same N arms (``nstep=20``).
+   multithreaded ``mujoco.batch.Batch`` stepping the same N arms (``nstep=20``);
+4. where a single env's step goes beyond the physics: the compiled step with MuJoCo's
+   ``mj_step1``/``mj_step2`` swapped for an empty function (the servo and its bookkeeping), and
+   ``env.step`` against the compiled step alone (the Python side).
 
 Raw physics is timed twice. The issue's baseline steps the arm from its ``home`` keyframe with
 zero torque: the arm rests there, and MuJoCo's cost depends on the configuration (a resting
@@ -195,6 +198,50 @@ def measure_vector(n_envs: int, steps: int, repeats: int) -> dict[str, float]:
             "ratio_same_trajectory": t_env / t_traj}  # fmt: skip
 
 
+def measure_breakdown(servo: str, space: str, steps: int, repeats: int) -> dict[str, float]:
+    """The parts of one env step beyond the physics, in seconds per step.
+
+    ``compiled_step``: the env's compiled step (``_kernels.run_row``), physics included;
+    ``servo_and_bookkeeping``: the same call with MuJoCo's two step functions replaced by an
+    empty one (the servo law, torques, safety statistics, action and observation, 20 ticks);
+    ``python``: ``env.step`` minus ``compiled_step`` (checks, rewards, the ``info`` dict).
+    """
+    from numba import cfunc, types
+
+    from vbpsmc_gym.envs import _kernels as kern
+
+    @cfunc(types.void(types.voidptr, types.voidptr))
+    def no_physics(m, d):  # pragma: no cover - compiled
+        pass
+
+    # Three envs, one per block, so that the physics-less calls (after which the servo's state
+    # no longer matches the arm's) do not disturb the others.
+    envs = [VBPSMCArmEnv(servo=servo, space=space) for _ in range(3)]
+    for env in envs:
+        env.reset(seed=0)
+    stepper, fused, empty = envs
+    empty._ctx[kern.C_FN1] = empty._ctx[kern.C_FN2] = no_physics.address
+    actions = _actions()
+
+    def run_env(n: int) -> None:
+        for i in range(n):
+            if stepper.step(actions[(i // 25) % 50])[2]:
+                stepper.reset()
+
+    def run_row(env: VBPSMCArmEnv, n: int) -> None:
+        for i in range(n):
+            env._act_in[:] = actions[(i // 25) % 50]
+            kern.run_row(env._ctx)  # the compiled step's one argument, see _kernels.run_row
+
+    run_env(200)
+    run_row(empty, 200)
+    blocks = [lambda: run_env(steps), lambda: run_row(fused, steps), lambda: run_row(empty, steps)]
+    t_env, t_row, t_empty = (t / steps for t in _interleaved(blocks, repeats))
+    return {"env_step_us": t_env * 1e6, "compiled_step_us": t_row * 1e6,
+            "servo_and_bookkeeping_us": t_empty * 1e6,
+            "python_us": (t_env - t_row) * 1e6}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> None:
     """Print (and optionally save) the table of env-step / raw-physics ratios."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -247,6 +294,19 @@ def main(argv: list[str] | None = None) -> None:
     print(
         "Batch x20: mujoco.batch.Batch from the home keyframe on all cores; same traj.: "
         "mujoco.rollout of the arms' trajectories on as many threads as the vector env."
+    )
+    print(f"\nWhere env.step goes beyond the physics:\n{'servo':8} {'space':6} {'env.step':>9} "
+          f"{'compiled':>9} {'of which servo+bookkeeping':>26} {'Python':>7}")  # fmt: skip
+    for space in args.spaces:
+        for servo in args.servos:
+            r = measure_breakdown(servo, space, args.steps, args.repeats)
+            rows.append({"table": "breakdown", "servo": servo, "space": space, **r})
+            print(f"{servo:8} {space:6} {r['env_step_us']:7.1f}us {r['compiled_step_us']:7.1f}us "
+                  f"{r['servo_and_bookkeeping_us']:24.1f}us {r['python_us']:5.1f}us")  # fmt: skip
+    print(
+        "compiled: the env's one compiled call per step (physics included); servo+bookkeeping:"
+        " that call with mj_step1/mj_step2\nreplaced by an empty function; Python: env.step "
+        "minus the compiled call."
     )
     # MuJoCo's profiling timers cost the same in the env and in raw physics; without them both
     # get faster by the same absolute amount (see vbpsmc_gym.set_mujoco_timers).
