@@ -317,9 +317,8 @@ def run_substeps(  # pragma: no cover - compiled
 
     The policy's action ``a_in`` first becomes the held command (:func:`apply_action`). Stops
     early, with ``stats[UNSTABLE] = 1``, as soon as MuJoCo reports a diverged state;
-    ``stats[N_DONE]`` holds the number of ticks run. Finally writes the observation of the new
-    state into ``obs``, the proxy ``p_s(k) = p(k) + ∇a(k)/T`` (eq. 14e) into ``proxy`` and the
-    end effector's offset from the goal into ``stats[DX]``, ``stats[DY]``.
+    ``stats[N_DONE]`` holds the number of ticks run. Finally :func:`finish` writes the proxy,
+    the observation of the new state and the end effector's offset from the goal.
     """
     stats[:] = 0.0
     apply_action(a_in, action, cmd, fcfg, stats, jacp.shape[1])
@@ -328,6 +327,21 @@ def run_substeps(  # pragma: no cover - compiled
         xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
         sensordata, sensor_adr, warning_number, warning_ids, warnings0,
     )  # fmt: skip
+    finish(st, prm, proxy, xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low,
+           obs_high, jacp, obs, stats)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def finish(  # pragma: no cover - compiled
+    st, prm, proxy, xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low, obs_high, jacp,
+    obs, stats,
+):  # fmt: skip
+    """After the ticks: the proxy, the observation and the offset from the goal.
+
+    Writes ``p_s(k) = p(k) + ∇a(k)/T`` (eq. 14e) into ``proxy``, the observation of the new
+    state into ``obs`` and the end effector's offset from the goal into ``stats[DX]``,
+    ``stats[DY]``.
+    """
     for j in range(proxy.shape[0]):
         proxy[j] = st[2, j] + st[1, j] / prm[3, j]
     observe(xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low, obs_high, jacp, obs)

@@ -776,11 +776,9 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             if kern.diverged(self._warning_number, self._warning_ids, c[kern.C_WARN0]):
                 stats[kern.UNSTABLE] = 1.0
                 break
-        self._proxy[:] = st[2] + st[1] / prm[3]
         space = self.observation_space
-        kern.observe(xpos, xanchor, xaxis, qpos, qvel, self._idx, self._goal, self._action,
-                     space.low, space.high, self._jacp, self._obs)  # fmt: skip
-        stats[kern.DX], stats[kern.DY] = self._obs[0] - self._goal[0], self._obs[1] - self._goal[1]
+        kern.finish(st, prm, self._proxy, xpos, xanchor, xaxis, qpos, qvel, self._idx, self._goal,
+                    self._action, space.low, space.high, self._jacp, self._obs, stats)  # fmt: skip
 
     # ---------------------------------------------------------------------------- render
     def render(self) -> np.ndarray | None:
