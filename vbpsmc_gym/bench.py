@@ -13,7 +13,7 @@
 
 Raw physics is timed twice. The issue's baseline steps the arm from its ``home`` keyframe with
 zero torque: the arm rests there, and MuJoCo's cost depends on the configuration (a resting
-arm at ``home`` is ~9% cheaper per step than the states an episode visits). The second
+arm at ``home`` is 4-7% cheaper per step than the states an episode visits). The second
 baseline, ``same trajectory``, replays the env's own trajectory in raw MuJoCo: the torques the
 servo applied at every tick, recorded, then fed to ``mujoco.rollout`` from the same initial
 state (the replay reproduces the env's states bit for bit, which the tests check). Its ratio
@@ -50,6 +50,19 @@ def _actions(n_envs: int | None = None) -> np.ndarray:
 
 def _schedule(steps: int, n_envs: int | None = None) -> np.ndarray:
     return _actions(n_envs)[(np.arange(steps) // 25) % 50]
+
+
+def _env_runner(stepper: gym.Env):
+    """A callable stepping ``stepper`` ``n`` times on the action schedule, resetting when done."""
+    actions = _actions()
+
+    def run(n: int) -> None:
+        for i in range(n):
+            _, _, term, trunc, _ = stepper.step(actions[(i // 25) % 50])
+            if term or trunc:
+                stepper.reset()
+
+    return run
 
 
 def record_trajectory(
@@ -130,13 +143,7 @@ def measure(
     base = env.unwrapped if env is not None else VBPSMCArmEnv(**kwargs)
     stepper = env if env is not None else base
     stepper.reset(seed=0)
-    actions = _actions()
-
-    def run_env(n: int) -> None:
-        for i in range(n):
-            _, _, term, trunc, _ = stepper.step(actions[(i // 25) % 50])
-            if term or trunc:
-                stepper.reset()
+    run_env = _env_runner(stepper)
 
     model = base.model
     data = mujoco.MjData(model)
@@ -221,12 +228,8 @@ def measure_breakdown(servo: str, space: str, steps: int, repeats: int) -> dict[
         env.reset(seed=0)
     stepper, fused, empty = envs
     empty._ctx[kern.C_FN1] = empty._ctx[kern.C_FN2] = no_physics.address
+    run_env = _env_runner(stepper)
     actions = _actions()
-
-    def run_env(n: int) -> None:
-        for i in range(n):
-            if stepper.step(actions[(i // 25) % 50])[2]:
-                stepper.reset()
 
     def run_row(env: VBPSMCArmEnv, n: int) -> None:
         for i in range(n):
