@@ -112,20 +112,30 @@ def test_train_then_evaluate(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_native_and_dummy_vec_envs_train_the_same_policy(tmp_path: Path) -> None:
-    """train/ppo.py's default (native vector env) and SB3's DummyVecEnv: the same bits."""
+    """train/ppo.py's default (native vector env) and SB3's DummyVecEnv: the same bits.
+
+    The same policy, episodes and evaluations (3 episodes on 3 arms at once, returns and lengths
+    from the native adapter's ``info["episode"]`` and from SB3's ``Monitor``).
+    """
     import zipfile
 
-    weights = []
+    runs = []
     for vec_env in ("native", "dummy"):
         out = tmp_path / vec_env
         _run(
             [str(ROOT / "train" / "ppo.py"), "--seed", "1", "--total-timesteps", "1024",
-             "--n-envs", "4", "--eval-freq", "100000", "--no-progress-bar", "--vec-env",
-             vec_env, "--out", str(out)],
+             "--n-envs", "4", "--eval-freq", "512", "--eval-episodes", "3", "--no-progress-bar",
+             "--vec-env", vec_env, "--out", str(out)],
             cwd=tmp_path,
         )  # fmt: skip
         run = out / "VBPSMCArm-v0__vbpsmc__1"
         with zipfile.ZipFile(run / "model.zip") as f:
-            weights.append(f.read("policy.pth"))
-        weights.append((run / "metrics.csv").read_text())
-    assert weights[0] == weights[2] and weights[1] == weights[3]
+            weights = f.read("policy.pth")
+        evals = dict(np.load(run / "evaluations.npz"))
+        runs.append((weights, (run / "metrics.csv").read_text(), evals))
+    (w1, m1, e1), (w2, m2, e2) = runs
+    assert w1 == w2 and m1 == m2
+    assert e1["timesteps"].tolist() == [512, 1024] and e1["successes"].shape == (2, 3)
+    assert sorted(e1) == sorted(e2)
+    for key in e1:
+        assert np.array_equal(e1[key], e2[key]), key

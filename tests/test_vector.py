@@ -104,6 +104,38 @@ def test_sb3_adapter_equals_dummy_vec_env() -> None:
                 assert a["TimeLimit.truncated"] == b["TimeLimit.truncated"]
 
 
+class _ObsPolicy:
+    """A deterministic stand-in for an SB3 model: the action is a function of the observation."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.tanh(3.0 * obs[:, 4:6]).astype(np.float32), None
+
+
+def test_sb3_adapter_evaluates_as_monitor_wrapped_dummy_vec_env() -> None:
+    """SB3's evaluate_policy reads the adapter's info["episode"] as Monitor's: same episodes."""
+    import warnings
+
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+
+    from vbpsmc_gym.sb3 import make_sb3_vec_env
+
+    dummy, native = make_vec_env("VBPSMCArm-v0", n_envs=3), make_sb3_vec_env(3)
+    assert native.env_is_wrapped(Monitor) == dummy.env_is_wrapped(Monitor) == [True] * 3
+    assert native.env_is_wrapped(gym.wrappers.TimeLimit) == [False] * 3
+    results = []
+    for venv in (dummy, native):
+        venv.seed(7)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # no "not wrapped with a Monitor" warning
+            # 5 episodes on 3 arms: SB3 splits them 1, 2, 2.
+            results.append(evaluate_policy(_ObsPolicy(), venv, 5, return_episode_rewards=True))
+    assert results[0] == results[1]
+    returns, lengths = results[0]
+    assert len(returns) == 5 and lengths == [200] * 5 and len(set(returns)) == 5
+
+
 def test_diverging_arms_terminate_as_in_sync_vector_env(unlimited_model) -> None:
     """MuJoCo's divergence inside the threaded step: reported per arm, then autoreset."""
     # B = 5e4 diverges on some arms and not others: the reset arms' infos then merge into the

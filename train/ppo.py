@@ -36,6 +36,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
 
 import vbpsmc_gym  # registers VBPSMCArm-v0
+from vbpsmc_gym.sb3 import make_sb3_vec_env
 from vbpsmc_gym.servos import SERVOS
 
 HERE = Path(__file__).resolve().parent
@@ -67,6 +68,9 @@ class Args:
     """Evaluate every this many environment steps (in total over all envs)."""
     eval_episodes: int = 20
     """Episodes per evaluation."""
+    eval_envs: int | None = None
+    """Arms of the evaluation env, stepped together (default: eval_episodes, one episode each;
+    SB3's evaluate_policy splits the episodes evenly over them)."""
     checkpoint_freq: int = 50_000
     """Save a checkpoint every this many environment steps."""
     progress_bar: bool = True
@@ -247,8 +251,6 @@ def main(argv: list[str] | None = None) -> Path:
     )
     env_kwargs = {"servo": args.servo, "space": args.space, **args.env_kwargs}
     if args.vec_env == "native":
-        from vbpsmc_gym.sb3 import make_sb3_vec_env
-
         venv = make_sb3_vec_env(n_envs, **env_kwargs)  # reports info["episode"] as Monitor
         venv.seed(args.seed)
     else:
@@ -267,7 +269,16 @@ def main(argv: list[str] | None = None) -> Path:
         )
     timer = EnvTimer(venv)
     env = VecNormalize(timer, gamma=hp.get("gamma", 0.99)) if normalize else timer
-    eval_env = make_vec_env(args.env_id, n_envs=1, seed=args.seed + 10_000, env_kwargs=env_kwargs)
+    # All evaluation episodes at once, one per arm: the policy then runs on a batch of
+    # observations per step instead of one (a 4x shorter evaluation).
+    n_eval = args.eval_envs or args.eval_episodes
+    if args.vec_env == "native":
+        eval_env = make_sb3_vec_env(n_eval, **env_kwargs)
+        eval_env.seed(args.seed + 10_000)
+    else:  # single envs in this process, also for subproc: 20 processes would not pay off
+        eval_env = make_vec_env(
+            args.env_id, n_envs=n_eval, seed=args.seed + 10_000, env_kwargs=env_kwargs
+        )
     # The same wrapper chain as training (SB3 syncs the normalization through it), and its time
     # is environment time too: evaluation is part of the default run.
     eval_timer = eval_env = EnvTimer(eval_env)

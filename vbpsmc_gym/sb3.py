@@ -131,8 +131,15 @@ class SB3VecEnv(VecEnv):
         return [getattr(env, method_name)(*method_args, **kwargs) for env in self._targets(indices)]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
-        """The single envs are not wrapped."""
-        return [False for _ in self._get_indices(indices)]
+        """True only for SB3's ``Monitor``, whose ``info["episode"]`` this adapter reports.
+
+        SB3 asks this to know whether that entry exists: ``evaluate_policy`` then takes the
+        episodes' returns and lengths from it, as from ``Monitor``-wrapped single envs.
+        """
+        from stable_baselines3.common.monitor import Monitor
+
+        wrapped = isinstance(wrapper_class, type) and issubclass(Monitor, wrapper_class)
+        return [wrapped for _ in self._get_indices(indices)]
 
 
 def make_sb3_vec_env(num_envs: int, **env_kwargs: Any) -> SB3VecEnv:
