@@ -2,7 +2,7 @@
 # Reproduce train/results/: 3 servos x 3 seeds of PPO (300k steps each, two runs at a time on
 # 2 cores), final evaluation (100 episodes with the training servo), the train-with x
 # deploy-with matrix (20 episodes per cell and seed, faults none and medium), and the summary.
-# About 12 minutes on an idle 2-core machine. Usage: bash train/reproduce.sh [RUNS_DIR]
+# About 10 minutes on an idle 2-core machine. Usage: bash train/reproduce.sh [RUNS_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
