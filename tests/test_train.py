@@ -139,3 +139,29 @@ def test_native_and_dummy_vec_envs_train_the_same_policy(tmp_path: Path) -> None
     assert sorted(e1) == sorted(e2)
     for key in e1:
         assert np.array_equal(e1[key], e2[key]), key
+
+
+def _ppo_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("ppo_script", ROOT / "train" / "ppo.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)  # type: ignore[union-attr]
+    return module
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--eval-envs", "0"], ["--eval-envs", "-2"], ["--servo", "lqr"], ["--vec-env", "ray"]],
+)
+def test_ppo_rejects_bad_arguments(argv: list[str], capsys) -> None:
+    with pytest.raises(SystemExit):
+        _ppo_module().parse_args(argv)
+    assert "must be" in capsys.readouterr().err
+
+
+def test_ppo_eval_envs_default_and_override() -> None:
+    ppo = _ppo_module()
+    assert ppo.parse_args([]).eval_envs is None  # one arm per evaluation episode
+    assert ppo.parse_args(["--eval-envs", "4"]).eval_envs == 4

@@ -116,6 +116,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
         parser.error(f"--servo must be one of {list(SERVOS)}")
     if args.vec_env not in ("dummy", "subproc", "native"):
         parser.error("--vec-env must be dummy, subproc or native")
+    if args.eval_envs is not None and args.eval_envs < 1:
+        parser.error("--eval-envs must be a positive integer")
     return args
 
 
@@ -231,6 +233,7 @@ def main(argv: list[str] | None = None) -> Path:
     normalize = bool(hp.pop("normalize", False))
     policy = hp.pop("policy", "MlpPolicy")
 
+    n_eval = args.eval_envs or args.eval_episodes
     run_dir = args.out / run_name(args)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "args.json").write_text(
@@ -242,6 +245,7 @@ def main(argv: list[str] | None = None) -> Path:
                     "total_timesteps": total,
                     "normalize": normalize,
                     "policy": policy,
+                    "eval_envs": n_eval,
                     **hp,
                 },
             },
@@ -270,8 +274,7 @@ def main(argv: list[str] | None = None) -> Path:
     timer = EnvTimer(venv)
     env = VecNormalize(timer, gamma=hp.get("gamma", 0.99)) if normalize else timer
     # All evaluation episodes at once, one per arm: the policy then runs on a batch of
-    # observations per step instead of one (a 4x shorter evaluation).
-    n_eval = args.eval_envs or args.eval_episodes
+    # observations per step instead of one (the default run: 67-73 s instead of 96 s).
     if args.vec_env == "native":
         eval_env = make_sb3_vec_env(n_eval, **env_kwargs)
         eval_env.seed(args.seed + 10_000)
