@@ -210,6 +210,30 @@ class SafetyMetricsCallback(BaseCallback):
                 writer.writerows(self.rows)
 
 
+def make_venv(env_id: str, kind: str, n: int, seed: int, env_kwargs: dict[str, Any]) -> Any:
+    """``n`` envs as an SB3 ``VecEnv`` of ``kind``: native, dummy or subproc.
+
+    Env ``i`` is seeded ``seed + i``; each reports Monitor's ``info["episode"]``.
+    """
+    if kind == "native":
+        venv = make_sb3_vec_env(n, **env_kwargs)  # reports info["episode"] as Monitor
+        venv.seed(seed)
+        return venv
+    vec_cls = None
+    if kind == "subproc":
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+
+        vec_cls = SubprocVecEnv
+    return make_vec_env(
+        env_id,
+        n_envs=n,
+        seed=seed,
+        env_kwargs=env_kwargs,
+        vec_env_cls=vec_cls,
+        monitor_kwargs={"info_keywords": ("is_success",)},
+    )
+
+
 def run_name(args: Args) -> str:
     """``{env}__{servo}__{seed}``, with the space appended when it is not the default."""
     name = f"{args.env_id}__{args.servo}__{args.seed}"
@@ -254,34 +278,14 @@ def main(argv: list[str] | None = None) -> Path:
         )
     )
     env_kwargs = {"servo": args.servo, "space": args.space, **args.env_kwargs}
-    if args.vec_env == "native":
-        venv = make_sb3_vec_env(n_envs, **env_kwargs)  # reports info["episode"] as Monitor
-        venv.seed(args.seed)
-    else:
-        vec_cls = None
-        if args.vec_env == "subproc":
-            from stable_baselines3.common.vec_env import SubprocVecEnv
-
-            vec_cls = SubprocVecEnv
-        venv = make_vec_env(
-            args.env_id,
-            n_envs=n_envs,
-            seed=args.seed,
-            env_kwargs=env_kwargs,
-            vec_env_cls=vec_cls,
-            monitor_kwargs={"info_keywords": ("is_success",)},
-        )
+    venv = make_venv(args.env_id, args.vec_env, n_envs, args.seed, env_kwargs)
     timer = EnvTimer(venv)
     env = VecNormalize(timer, gamma=hp.get("gamma", 0.99)) if normalize else timer
     # All evaluation episodes at once, one per arm: the policy then runs on a batch of
-    # observations per step instead of one (the default run: 67-73 s instead of 96 s).
-    if args.vec_env == "native":
-        eval_env = make_sb3_vec_env(n_eval, **env_kwargs)
-        eval_env.seed(args.seed + 10_000)
-    else:  # single envs in this process, also for subproc: 20 processes would not pay off
-        eval_env = make_vec_env(
-            args.env_id, n_envs=n_eval, seed=args.seed + 10_000, env_kwargs=env_kwargs
-        )
+    # observations per step instead of one (the default run: 67-73 s instead of 96 s). Single
+    # envs in this process also for subproc: 20 processes would not pay off.
+    eval_kind = "native" if args.vec_env == "native" else "dummy"
+    eval_env = make_venv(args.env_id, eval_kind, n_eval, args.seed + 10_000, env_kwargs)
     # The same wrapper chain as training (SB3 syncs the normalization through it), and its time
     # is environment time too: evaluation is part of the default run.
     eval_timer = eval_env = EnvTimer(eval_env)

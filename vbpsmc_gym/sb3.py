@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from vbpsmc_gym.envs import _kernels as kern
@@ -28,9 +29,9 @@ from vbpsmc_gym.envs.vector import FLAG_INFO, FLOAT_INFO, VBPSMCArmVectorEnv
 INFO_KEYS = ("cost", "ee_speed_max", "force_max", "distance", "is_success", "sim_unstable")
 VIOLATION_KEYS = tuple(kern.VIOLATIONS)
 _FLOAT_KEYS = tuple(k for k in INFO_KEYS if k in FLOAT_INFO)
-_FLOAT_ROWS = tuple(FLOAT_INFO.index(k) for k in _FLOAT_KEYS)
+_FLOAT_ROWS = [FLOAT_INFO.index(k) for k in _FLOAT_KEYS]  # lists: numpy's fancy index
 _FLAG_KEYS = tuple(k for k in INFO_KEYS if k in FLAG_INFO)
-_FLAG_ROWS = tuple(FLAG_INFO.index(k) for k in _FLAG_KEYS)
+_FLAG_ROWS = [FLAG_INFO.index(k) for k in _FLAG_KEYS]
 _KEYS = _FLOAT_KEYS + _FLAG_KEYS
 
 
@@ -85,8 +86,8 @@ class SB3VecEnv(VecEnv):
         obs, rewards = r.obs, r.rewards
         dones = r.terminated | r.truncated
         # Per arm: the float entries, then the flags, then the violation counts (a row each).
-        floats = r.fl[list(_FLOAT_ROWS)].T.tolist()
-        flags = r.flags[list(_FLAG_ROWS)].T.tolist()
+        floats = r.fl[_FLOAT_ROWS].T.tolist()
+        flags = r.flags[_FLAG_ROWS].T.tolist()
         infos = [
             dict(
                 zip(_KEYS, f + b, strict=True), violations=dict(zip(VIOLATION_KEYS, v, strict=True))
@@ -131,13 +132,12 @@ class SB3VecEnv(VecEnv):
         return [getattr(env, method_name)(*method_args, **kwargs) for env in self._targets(indices)]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
-        """True only for SB3's ``Monitor``, whose ``info["episode"]`` this adapter reports.
+        """True for SB3's ``Monitor`` and its base classes, False for any other wrapper.
 
-        SB3 asks this to know whether that entry exists: ``evaluate_policy`` then takes the
-        episodes' returns and lengths from it, as from ``Monitor``-wrapped single envs.
+        This adapter reports Monitor's ``info["episode"]``. SB3 asks this to know whether that
+        entry exists: ``evaluate_policy`` then takes the episodes' returns and lengths from it,
+        as from ``Monitor``-wrapped single envs.
         """
-        from stable_baselines3.common.monitor import Monitor
-
         wrapped = isinstance(wrapper_class, type) and issubclass(Monitor, wrapper_class)
         return [wrapped for _ in self._get_indices(indices)]
 
