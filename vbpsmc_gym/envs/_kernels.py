@@ -8,7 +8,11 @@ observation — in one compiled call, and :func:`run_row` is that call on an env
 (the addresses of its arrays, see ``C_*``), the one argument the env passes. The law itself is
 :func:`vbpsmc_gym.servos.kernels.tick`, the same code that ``Servo.step`` runs; the per-tick
 helpers are inlined into the loop (``inline="always"``), since calling them with ~20 array
-arguments each cost more than the servo law.
+arguments each cost more than the servo law. The loop and the step are compiled without numba's
+reference counting (``_nrt=False``): they receive every array and allocate none, and the ~56
+``NRT_incref``/``NRT_decref`` calls per tick that numba otherwise keeps around the inlined
+helpers' array arguments cost as much as the servo and its bookkeeping (measured with gdb
+breakpoints on both; 123 -> 63 ns per tick for VB-PSMC in task space).
 """
 
 from __future__ import annotations
@@ -306,7 +310,7 @@ def run_row(c):  # pragma: no cover - compiled
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def run_substeps(  # pragma: no cover - compiled
     fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
     xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
@@ -349,7 +353,7 @@ def finish(  # pragma: no cover - compiled
     stats[DY] = obs[1] - goal[1]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _loop(  # pragma: no cover - compiled
     fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
     xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
