@@ -95,6 +95,8 @@ def test_sb3_adapter_equals_dummy_vec_env() -> None:
         (o1, r1, d1, i1), (o2, r2, d2, i2) = dummy.step(actions), native.step(actions)
         assert np.array_equal(o1, o2) and np.array_equal(r1, r2) and np.array_equal(d1, d2)
         for a, b in zip(i1, i2, strict=True):
+            ended = {"terminal_observation", "episode", "TimeLimit.truncated"}
+            assert set(b) - ended == {*INFO_KEYS, "violations"}
             for key in (*INFO_KEYS, "violations"):
                 assert a[key] == b[key] and type(a[key]) is type(b[key]), key
             if "terminal_observation" in a:

@@ -22,17 +22,13 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs.vector import FLAG_INFO, FLOAT_INFO, VBPSMCArmVectorEnv
 
 #: The per-step info entries passed on to SB3 (callbacks and Monitor read them).
 INFO_KEYS = ("cost", "ee_speed_max", "force_max", "distance", "is_success", "sim_unstable")
-VIOLATION_KEYS = tuple(kern.VIOLATIONS)
-_FLOAT_KEYS = tuple(k for k in INFO_KEYS if k in FLOAT_INFO)
-_FLOAT_ROWS = [FLOAT_INFO.index(k) for k in _FLOAT_KEYS]  # lists: numpy's fancy index
-_FLAG_KEYS = tuple(k for k in INFO_KEYS if k in FLAG_INFO)
-_FLAG_ROWS = [FLAG_INFO.index(k) for k in _FLAG_KEYS]
-_KEYS = _FLOAT_KEYS + _FLAG_KEYS
+# The rows of INFO_KEYS' entries in the vector env's blocks (lists: numpy's fancy index).
+_FLOAT_ROWS = [FLOAT_INFO.index(k) for k in INFO_KEYS[:4]]
+_FLAG_ROWS = [FLAG_INFO.index(k) for k in INFO_KEYS[4:]]
 
 
 class SB3VecEnv(VecEnv):
@@ -85,15 +81,18 @@ class SB3VecEnv(VecEnv):
         r = venv._advance(self._actions)
         obs, rewards = r.obs, r.rewards
         dones = r.terminated | r.truncated
-        # Per arm: the float entries, then the flags, then the violation counts (a row each).
-        floats = r.fl[_FLOAT_ROWS].T.tolist()
-        flags = r.flags[_FLAG_ROWS].T.tolist()
+        # One list per entry (INFO_KEYS' order, then the violations'), one item per arm. The
+        # dicts are literals: dict(zip(keys, values)) per arm cost twice as much (15 us at 8).
+        cost, speed, force, dist = r.fl[_FLOAT_ROWS].tolist()
+        success, unstable = r.flags[_FLAG_ROWS].tolist()
         infos = [
-            dict(
-                zip(_KEYS, f + b, strict=True), violations=dict(zip(VIOLATION_KEYS, v, strict=True))
+            {"cost": c, "ee_speed_max": s, "force_max": f, "distance": d, "is_success": ok,
+             "sim_unstable": u, "violations": {"speed": vs, "force": vf, "joint_limit": vl,
+                                               "contact": vc, "invalid_action": vi}}
+            for c, s, f, d, ok, u, vs, vf, vl, vc, vi in zip(
+                cost, speed, force, dist, success, unstable, *r.ints.tolist(), strict=True
             )
-            for f, b, v in zip(floats, flags, r.ints.T.tolist(), strict=True)
-        ]
+        ]  # fmt: skip
         rewards_list = rewards.tolist()
         for i in range(self.num_envs):
             self._returns[i] += rewards_list[i]

@@ -37,6 +37,7 @@ N_STATS = 14
 VIOLATIONS = {"speed": N_SPEED, "force": N_FORCE, "joint_limit": N_LIMIT,
               "contact": N_CONTACT, "invalid_action": INVALID}  # fmt: skip
 VIOLATION_COLUMNS = tuple(VIOLATIONS.values())
+N_COUNTS = len(VIOLATIONS)
 # Columns of a context row (int64): everything one env step needs, so that the step is a
 # one-argument call (numba's dispatch costs ~70 ns per argument, and there were 38). Addresses
 # of the env's arrays (float64 unless noted), MuJoCo's, scalars and shapes. Written by
@@ -44,11 +45,11 @@ VIOLATION_COLUMNS = tuple(VIOLATIONS.values())
 (C_FN1, C_FN2, C_M, C_D, C_NSUB, C_LAW, C_AXIS, C_JOINT, C_RECORD, C_NOISY, C_SENSOR_ADR,
  C_WARN0, C_PRM, C_ST, C_OUT, C_CMD, C_P, C_XPOS, C_XANCHOR, C_XAXIS, C_QPOS, C_QVEL, C_CTRL,
  C_IDX, C_FCFG, C_STATS, C_JACP, C_REC, C_NOISE, C_SENSOR, C_WARN, C_WIDS, C_GOAL, C_ACTION,
- C_ACT_IN, C_OBS_LOW, C_OBS_HIGH, C_OBS, C_PROXY, C_N, C_NSITE, C_NJNT, C_NQ, C_NV, C_NU, C_NIDX,
- C_NFCFG, C_NREC, C_NCOL, C_NSENS, C_NWARN, C_NWIDS, C_NOBS) = range(53)  # fmt: skip
-N_CTX = 53
-# C_IDX and C_WIDS hold int64 arrays; C_WARN MuJoCo's int32 warning counters, a strided view
-# (every other int32 of mjData.warning).
+ C_ACT_IN, C_OBS_LOW, C_OBS_HIGH, C_OBS, C_PROXY, C_COUNTS, C_N, C_NSITE, C_NJNT, C_NQ, C_NV,
+ C_NU, C_NIDX, C_NFCFG, C_NREC, C_NCOL, C_NSENS, C_NWARN, C_NWIDS, C_NOBS) = range(54)  # fmt: skip
+N_CTX = 54
+# C_IDX, C_WIDS and C_COUNTS (the violation counts, VIOLATIONS' order) hold int64 arrays;
+# C_WARN MuJoCo's int32 warning counters, a strided view (every other int32 of mjData.warning).
 # rec columns: ee_pos (2), ee_vel (2), command (n), proxy (n), force (n), torque (nj), contact
 # force (1); record_fields() names them.
 
@@ -307,6 +308,7 @@ def run_row(c):  # pragma: no cover - compiled
         carray(_f64_ptr(c[C_ACT_IN]), n), carray(_f64_ptr(c[C_OBS_LOW]), c[C_NOBS]),
         carray(_f64_ptr(c[C_OBS_HIGH]), c[C_NOBS]),
         carray(_f64_ptr(c[C_OBS]), c[C_NOBS]), carray(_f64_ptr(c[C_PROXY]), n),
+        carray(_i64_ptr(c[C_COUNTS]), N_COUNTS),
     )  # fmt: skip
 
 
@@ -315,7 +317,7 @@ def run_substeps(  # pragma: no cover - compiled
     fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
     xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
     sensordata, sensor_adr, warning_number, warning_ids, warnings0, goal, action, a_in, obs_low,
-    obs_high, obs, proxy,
+    obs_high, obs, proxy, counts,
 ):  # fmt: skip
     """One env step: the action, ``n_sub`` times servo tick, ``mj_step2``, ``mj_step1``; the obs.
 
@@ -332,25 +334,28 @@ def run_substeps(  # pragma: no cover - compiled
         sensordata, sensor_adr, warning_number, warning_ids, warnings0,
     )  # fmt: skip
     finish(st, prm, proxy, xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low,
-           obs_high, jacp, obs, stats)  # fmt: skip
+           obs_high, jacp, obs, stats, counts)  # fmt: skip
 
 
 @njit(cache=True, inline="always")
 def finish(  # pragma: no cover - compiled
     st, prm, proxy, xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low, obs_high, jacp,
-    obs, stats,
+    obs, stats, counts,
 ):  # fmt: skip
-    """After the ticks: the proxy, the observation and the offset from the goal.
+    """After the ticks: the proxy, the observation, the offset from the goal, the counts.
 
     Writes ``p_s(k) = p(k) + ∇a(k)/T`` (eq. 14e) into ``proxy``, the observation of the new
-    state into ``obs`` and the end effector's offset from the goal into ``stats[DX]``,
-    ``stats[DY]``.
+    state into ``obs``, the end effector's offset from the goal into ``stats[DX]``,
+    ``stats[DY]``, and the violation counts as integers into ``counts`` (the env's
+    ``info["violations"]``: Python's ``int()`` of five floats cost more than reading them).
     """
     for j in range(proxy.shape[0]):
         proxy[j] = st[2, j] + st[1, j] / prm[3, j]
     observe(xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low, obs_high, jacp, obs)
     stats[DX] = obs[0] - goal[0]  # obs[0:2]: the end-effector position
     stats[DY] = obs[1] - goal[1]
+    for j, k in enumerate(VIOLATION_COLUMNS):
+        counts[j] = np.int64(stats[k])
 
 
 @njit(cache=True, _nrt=False)

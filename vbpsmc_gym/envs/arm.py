@@ -220,6 +220,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._proxy = np.zeros(2)
         self._p = np.zeros(2)
         self._stats = np.zeros(kern.N_STATS)
+        self._counts = np.zeros(kern.N_COUNTS, dtype=np.int64)  # info["violations"]
         n_rec = 4 + 3 * 2 + len(JOINTS) + 1
         self._rec = np.zeros((self.n_substeps, n_rec))
         self._no_rec = np.zeros((1, n_rec))
@@ -485,7 +486,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             kern.C_WIDS: self._warning_ids, kern.C_GOAL: self._goal,
             kern.C_ACTION: self._action, kern.C_ACT_IN: self._act_in, kern.C_OBS_LOW: space.low,
             kern.C_OBS_HIGH: space.high,
-            kern.C_OBS: self._obs, kern.C_PROXY: self._proxy,
+            kern.C_OBS: self._obs, kern.C_PROXY: self._proxy, kern.C_COUNTS: self._counts,
         }  # fmt: skip
         if self._held.get(-1) is not c:  # a new row (a vector env's): every address anew
             self._held = {-1: c}
@@ -687,7 +688,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             action = np.asarray(action, dtype=np.float64)
         if action.shape != (2,):
             raise ValueError(f"action must have shape (2,), got {action.shape}")
-        self._act_in[:] = action  # clipped, mapped and checked by the compiled step
+        self._act_in[...] = action  # clipped, mapped and checked by the compiled step
         record = self.record_substeps
         t0 = self.data.time if record else 0.0
         if self._sensor_noise > 0.0:
@@ -701,19 +702,20 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             self._run_substeps_python()
         obs = self._obs
-        (speed_max, force_max, ratio_max, n_speed, n_force, n_limit, n_contact, contact_max,
-         unstable, n_done, invalid, rate, dx, dy) = self._stats.tolist()  # fmt: skip
-        unstable, invalid = bool(unstable), bool(invalid)
+        (speed_max, force_max, ratio_max, _, _, _, _, contact_max, unstable, n_done, _, rate, dx,
+         dy) = self._stats.tolist()  # fmt: skip
+        n_speed, n_force, n_limit, n_contact, n_invalid = self._counts.tolist()  # ints
+        unstable, invalid = bool(unstable), bool(n_invalid)
         dist = math.hypot(dx, dy)  # (dx, dy): end effector - goal
         reward_dist = -self.dist_weight * dist
         reward_rate = -self.action_rate_weight * rate  # rate: |Δaction|², 0 if invalid
         reward = reward_dist + reward_rate
         violations = {  # kern.VIOLATIONS spelt out: a comprehension over it costs 0.7 us
-            "speed": int(n_speed),
-            "force": int(n_force),
-            "joint_limit": int(n_limit),
-            "contact": int(n_contact),
-            "invalid_action": int(invalid),
+            "speed": n_speed,
+            "force": n_force,
+            "joint_limit": n_limit,
+            "contact": n_contact,
+            "invalid_action": n_invalid,
         }
         info: dict[str, Any] = {
             "ee_pos": self._obs_ee.copy(),
@@ -727,7 +729,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             "distance": dist,
             "reward_dist": reward_dist,
             "reward_action_rate": reward_rate,
-            "cost": 1.0 if (n_speed or n_force or n_limit or n_contact or invalid) else 0.0,
+            "cost": 1.0 if (n_speed or n_force or n_limit or n_contact or n_invalid) else 0.0,
             "violations": violations,
             "invalid_action": invalid,
             "sim_unstable": unstable,
@@ -778,7 +780,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                 break
         space = self.observation_space
         kern.finish(st, prm, self._proxy, xpos, xanchor, xaxis, qpos, qvel, self._idx, self._goal,
-                    self._action, space.low, space.high, self._jacp, self._obs, stats)  # fmt: skip
+                    self._action, space.low, space.high, self._jacp, self._obs, stats,
+                    self._counts)  # fmt: skip
 
     # ---------------------------------------------------------------------------- render
     def render(self) -> np.ndarray | None:

@@ -64,11 +64,13 @@ _CONTACT_ROW = FLOAT_INFO.index("contact_force_max")
 
 @njit(cache=True)
 def _finish(  # pragma: no cover - compiled
-    stepping, stats, dist, dist_weight, rate_weight, elapsed, max_steps, goal_tol, obs, pairs,
+    stepping, stats, counts, dist, dist_weight, rate_weight, elapsed, max_steps, goal_tol, obs,
+    pairs,
 ):  # fmt: skip
     """Rewards, terminations and the batched ``info`` of a step: the single env's arithmetic.
 
-    ``stats`` holds every arm's step statistics (``_kernels``' columns). Returns ``rewards``,
+    ``stats`` holds every arm's step statistics (``_kernels``' columns), ``counts`` its
+    violation counts (``_kernels.VIOLATIONS``' order). Returns ``rewards``,
     ``terminated``, ``truncated`` and the info's entries as blocks with a row per entry: ``fl``
     (:data:`FLOAT_INFO`), ``ints`` (the violation counts, ``_kernels.VIOLATIONS``), ``flags``
     (:data:`FLAG_INFO`) and ``vec`` (end-effector position, command, proxy and goal, each
@@ -92,9 +94,9 @@ def _finish(  # pragma: no cover - compiled
         elapsed[e] += 1
         truncated[e] = elapsed[e] >= max_steps
         violated = False
-        for j, k in enumerate(kern.VIOLATION_COLUMNS):
-            ints[j, e] = np.int64(stats[e, k])
-            violated = violated or stats[e, k] > 0
+        for j in range(counts.shape[1]):
+            ints[j, e] = counts[e, j]
+            violated = violated or counts[e, j] > 0
         fl[0, e] = stats[e, kern.SPEED_MAX]  # the rows in FLOAT_INFO's order
         fl[1, e] = stats[e, kern.FORCE_MAX]
         fl[2, e] = stats[e, kern.FORCE_RATIO_MAX]
@@ -215,6 +217,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         # place), and one compiled call steps every arm from its row of the table.
         n = self.num_envs
         self._stats = np.zeros((n, kern.N_STATS))
+        self._counts = np.zeros((n, kern.N_COUNTS), dtype=np.int64)
         self._obs = np.zeros((n, e0._obs.shape[0]))
         self._pairs = np.zeros((3, n, 2))  # every arm's command, proxy and goal
         self._cmd, self._proxy, self._goal = self._pairs
@@ -223,6 +226,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         self._table = np.zeros((n, kern.N_CTX), dtype=np.int64)
         for i, env in enumerate(self.envs):
             env._stats, env._obs, env._command = self._stats[i], self._obs[i], self._cmd[i]
+            env._counts = self._counts[i]
             env._action, env._goal, env._proxy = self._act[i], self._goal[i], self._proxy[i]
             env._act_in, env._noise, env._ctx = self._act_in[i], self._noise[i], self._table[i]
             env._bind()
@@ -310,8 +314,8 @@ class VBPSMCArmVectorEnv(VectorEnv):
         # Rewards and info entries of the arms that stepped; for those reset instead every
         # entry is 0 (and masked out of the info, as in SyncVectorEnv).
         rewards, terminated, truncated, fl, ints, flags, vec = _finish(
-            stepping, self._stats, dist, e0.dist_weight, e0.action_rate_weight, self._elapsed,
-            self.max_episode_steps, e0.goal_tolerance, self._obs, self._pairs,
+            stepping, self._stats, self._counts, dist, e0.dist_weight, e0.action_rate_weight,
+            self._elapsed, self.max_episode_steps, e0.goal_tolerance, self._obs, self._pairs,
         )  # fmt: skip
         if np.count_nonzero(terminated):  # diverged: the arm must be reset
             for i in np.flatnonzero(terminated):
