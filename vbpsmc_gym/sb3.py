@@ -24,11 +24,14 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from vbpsmc_gym.envs.vector import FLAG_INFO, FLOAT_INFO, VBPSMCArmVectorEnv
 
+# The float and the bool entries passed on, in the order step_wait's dict literal unpacks them.
+_FLOAT_KEYS = ("cost", "ee_speed_max", "force_max", "distance")
+_FLAG_KEYS = ("is_success", "sim_unstable")
 #: The per-step info entries passed on to SB3 (callbacks and Monitor read them).
-INFO_KEYS = ("cost", "ee_speed_max", "force_max", "distance", "is_success", "sim_unstable")
-# The rows of INFO_KEYS' entries in the vector env's blocks (lists: numpy's fancy index).
-_FLOAT_ROWS = [FLOAT_INFO.index(k) for k in INFO_KEYS[:4]]
-_FLAG_ROWS = [FLAG_INFO.index(k) for k in INFO_KEYS[4:]]
+INFO_KEYS = _FLOAT_KEYS + _FLAG_KEYS
+# Their rows in the vector env's blocks (lists: numpy's fancy index).
+_FLOAT_ROWS = [FLOAT_INFO.index(k) for k in _FLOAT_KEYS]
+_FLAG_ROWS = [FLAG_INFO.index(k) for k in _FLAG_KEYS]
 
 
 class SB3VecEnv(VecEnv):
@@ -81,7 +84,7 @@ class SB3VecEnv(VecEnv):
         r = venv._advance(self._actions)
         obs, rewards = r.obs, r.rewards
         dones = r.terminated | r.truncated
-        # One list per entry (INFO_KEYS' order, then the violations'), one item per arm. The
+        # One list per entry (_FLOAT_KEYS, _FLAG_KEYS, then the violations), one item per arm. The
         # dicts are literals: dict(zip(keys, values)) per arm cost twice as much (15 us at 8).
         cost, speed, force, dist = r.fl[_FLOAT_ROWS].tolist()
         success, unstable = r.flags[_FLAG_ROWS].tolist()
