@@ -257,3 +257,92 @@ def test_subproc_vec_env_equals_dummy_vec_env() -> None:
             assert [i["force_max"] for i in i1] == [i["force_max"] for i in i2]
     finally:
         subproc.close()
+
+
+def _contact_rollout(skip: bool, servo: str, faults: str) -> tuple[list, int]:
+    """Two episodes that aim straight at the goal (through the wall where there is one)."""
+    env = apply_faults(
+        gym.make("VBPSMCArm-v0", servo=servo, record_substeps=True, skip_parked_collisions=skip),
+        faults,
+    )
+    out, contacts = [], 0
+    for seed in (3, 4):
+        out.append(env.reset(seed=seed))
+        base = env.unwrapped
+        for _ in range(100):
+            step = env.step(np.clip(base.action_for(base.goal), -1, 1))
+            out.append(step)
+            contacts += step[4]["violations"]["contact"]
+    return out, contacts
+
+
+def _assert_same(a, b) -> None:
+    if isinstance(a, dict):
+        assert set(a) == set(b)
+        for k in a:
+            _assert_same(a[k], b[k])
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            _assert_same(x, y)
+    else:
+        a, b = np.asarray(a), np.asarray(b)
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("servo", ["pid", "vbpsmc"])
+@pytest.mark.parametrize("faults", ["none", "hard"])
+def test_skipping_parked_collisions_changes_nothing(servo: str, faults: str) -> None:
+    """Collision detection off while the wall is parked: the same steps, contacts included."""
+    (skipped, n_skipped), (full, n_full) = (_contact_rollout(s, servo, faults) for s in (1, 0))
+    _assert_same(skipped, full)
+    assert n_skipped == n_full
+    assert (n_full > 0) == (faults == "hard")  # the hard preset places the wall on the path
+
+
+def test_parked_collisions_switch_with_the_obstacle(tmp_path) -> None:
+    import mujoco
+
+    from vbpsmc_gym.assets import model_path
+
+    contact = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    env = gym.make("VBPSMCArm-v0", skip_parked_collisions=True).unwrapped
+    assert env.skip_parked_collisions
+    env.reset(seed=0)
+    assert env.model.opt.disableflags == contact
+    env.place_obstacle(np.array([0.0, 0.4]))
+    assert env.model.opt.disableflags == 0
+    env.place_obstacle(None)
+    assert env.model.opt.disableflags == contact
+    assert gym.make("VBPSMCArm-v0").unwrapped.skip_parked_collisions is False
+    env.reset(seed=0)
+    assert gym.make("VBPSMCArm-v0").unwrapped.model.opt.disableflags == 0
+    # A model's own flags are kept: its collisions stay off with the obstacle placed.
+    xml = model_path().read_text()
+    off = tmp_path / "no_contact.xml"
+    option = 'integrator="implicitfast"'
+    off.write_text(xml.replace(f"{option}/>", f'{option}><flag contact="disable"/></option>'))
+    env = gym.make("VBPSMCArm-v0", model_file=str(off), skip_parked_collisions=True).unwrapped
+    env.reset(seed=0)
+    env.place_obstacle(np.array([0.0, 0.4]))
+    assert env.model.opt.disableflags == contact
+
+
+def test_skipping_parked_collisions_needs_a_model_where_only_the_obstacle_collides(
+    tmp_path,
+) -> None:
+    from vbpsmc_gym.assets import model_path
+
+    xml = model_path().read_text()
+    floor = 'material="grid" contype="0" conaffinity="0"'
+    assert floor in xml
+    path = tmp_path / "floor.xml"
+    path.write_text(xml.replace(floor, 'material="grid" contype="1" conaffinity="1"'))
+    gym.make("VBPSMCArm-v0", model_file=str(path))  # fine with collisions always on
+    with pytest.raises(ValueError, match=r"skip_parked_collisions.*floor"):
+        gym.make("VBPSMCArm-v0", model_file=str(path), skip_parked_collisions=True)
+    pair = tmp_path / "pair.xml"
+    pair.write_text(xml.replace("<actuator>", '<contact><pair geom1="upper_arm" geom2="base"/>'
+                                              "</contact>\n  <actuator>"))  # fmt: skip
+    with pytest.raises(ValueError, match=r"upper_arm.*base|base.*upper_arm"):
+        gym.make("VBPSMCArm-v0", model_file=str(pair), skip_parked_collisions=True)

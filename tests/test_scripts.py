@@ -13,8 +13,11 @@ def test_bench_writes_every_table(tmp_path: Path) -> None:
     bench.main(["--steps", "20", "--repeats", "1", "--servos", "vbpsmc", "--spaces", "task",
                 "--substeps", "10", "--num-envs", "2", "--json", str(out)])  # fmt: skip
     rows = json.loads(out.read_text())
-    tables = {"single", "substeps", "vector", "no_timers", "breakdown"}
+    tables = {"single", "substeps", "vector", "no_timers", "no_timers_skip_parked", "breakdown"}
     assert {r["table"] for r in rows} == tables
+    (skip,) = [r for r in rows if r["table"] == "no_timers_skip_parked"]
+    (full,) = [r for r in rows if r["table"] == "no_timers"]
+    assert skip["physics_saved"] == 1 - skip["raw_mj_step_us"] / full["raw_mj_step_us"]
     ratios = [r for r in rows if r["table"] != "breakdown"]
     assert all(r["ratio"] > 0 and r["ratio_same_trajectory"] > 0 for r in ratios)
     (parts,) = [r for r in rows if r["table"] == "breakdown"]

@@ -69,6 +69,9 @@ def test_train_then_evaluate(tmp_path: Path) -> None:
     assert list((run / "tb").rglob("events.out.tfevents.*"))
     saved = json.loads((run / "args.json").read_text())
     assert saved["servo"] == "psmc" and saved["env_kwargs"] == {"speed_limit": 0.3}
+    assert saved["resolved"]["env_kwargs"] == {
+        "servo": "psmc", "space": "task", "skip_parked_collisions": True, "speed_limit": 0.3,
+    }  # fmt: skip
     evals = np.load(run / "evaluations.npz")
     assert evals["timesteps"].tolist() == [1024, 2048]
     assert evals["successes"].shape == (2, 2)
@@ -115,17 +118,18 @@ def test_native_and_dummy_vec_envs_train_the_same_policy(tmp_path: Path) -> None
     """train/ppo.py's default (native vector env) and SB3's DummyVecEnv: the same bits.
 
     The same policy, episodes and evaluations (3 episodes on 3 arms at once, returns and lengths
-    from the native adapter's ``info["episode"]`` and from SB3's ``Monitor``).
+    from the native adapter's ``info["episode"]`` and from SB3's ``Monitor``), also with MuJoCo's
+    collision detection running all the time (``--no-skip-parked-collisions``).
     """
     import zipfile
 
     runs = []
-    for vec_env in ("native", "dummy"):
+    for vec_env, extra in (("native", []), ("dummy", ["--no-skip-parked-collisions"])):
         out = tmp_path / vec_env
         _run(
             [str(ROOT / "train" / "ppo.py"), "--seed", "1", "--total-timesteps", "1024",
              "--n-envs", "4", "--eval-freq", "512", "--eval-episodes", "3", "--no-progress-bar",
-             "--vec-env", vec_env, "--out", str(out)],
+             "--vec-env", vec_env, "--out", str(out), *extra],
             cwd=tmp_path,
         )  # fmt: skip
         run = out / "VBPSMCArm-v0__vbpsmc__1"
@@ -165,3 +169,5 @@ def test_ppo_eval_envs_default_and_override() -> None:
     ppo = _ppo_module()
     assert ppo.parse_args([]).eval_envs is None  # one arm per evaluation episode
     assert ppo.parse_args(["--eval-envs", "4"]).eval_envs == 4
+    assert ppo.parse_args([]).skip_parked_collisions is True
+    assert ppo.parse_args(["--no-skip-parked-collisions"]).skip_parked_collisions is False

@@ -160,16 +160,23 @@ def test_diverging_arms_terminate_as_in_sync_vector_env(unlimited_model) -> None
     assert diverged.all() and mixed
 
 
-@pytest.mark.parametrize("faults", ["medium", "hard", ["power_loss", "command_delay"]])
-def test_vector_env_with_events_equals_sync_vector_env(faults) -> None:
-    """The event wrappers' hooks around the batched step: the same as wrapped single envs."""
+@pytest.mark.parametrize(
+    ("faults", "skip"),
+    [("medium", False), ("hard", False), (["power_loss", "command_delay"], False), ("hard", True)],
+)
+def test_vector_env_with_events_equals_sync_vector_env(faults, skip: bool) -> None:
+    """The event wrappers' hooks around the batched step: the same as wrapped single envs.
+
+    Also with ``skip_parked_collisions`` on the native side only: it changes no number.
+    """
     from gymnasium.vector import SyncVectorEnv
 
     from vbpsmc_gym.faults import apply_faults
 
     n = 3
     native = gym.make_vec("VBPSMCArm-v0", num_envs=n, vectorization_mode="vector_entry_point",
-                          faults=faults, record_substeps=True)  # fmt: skip
+                          faults=faults, record_substeps=True,
+                          skip_parked_collisions=skip)  # fmt: skip
     sync = SyncVectorEnv(
         [lambda: apply_faults(gym.make("VBPSMCArm-v0", record_substeps=True), faults)] * n
     )

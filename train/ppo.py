@@ -78,6 +78,9 @@ class Args:
     mujoco_timers: bool = False
     """Keep MuJoCo's profiling timers (mjData.timer). Off (the default) makes the physics about
     1.5x faster and changes no result (vbpsmc_gym.set_mujoco_timers)."""
+    skip_parked_collisions: bool = True
+    """Skip MuJoCo's collision detection while the obstacle is parked out of reach (the env's
+    skip_parked_collisions): the same simulation bit for bit, ~20% less physics per step."""
     vec_env: str = "native"
     """native (vbpsmc-gym's vector env: all arms in one compiled, multithreaded call), dummy
     (SB3's DummyVecEnv: envs one after the other in this process) or subproc (one process per
@@ -258,6 +261,12 @@ def main(argv: list[str] | None = None) -> Path:
     policy = hp.pop("policy", "MlpPolicy")
 
     n_eval = args.eval_envs or args.eval_episodes
+    env_kwargs = {  # every env's, training and evaluation
+        "servo": args.servo,
+        "space": args.space,
+        "skip_parked_collisions": args.skip_parked_collisions,
+        **args.env_kwargs,
+    }
     run_dir = args.out / run_name(args)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "args.json").write_text(
@@ -270,6 +279,7 @@ def main(argv: list[str] | None = None) -> Path:
                     "normalize": normalize,
                     "policy": policy,
                     "eval_envs": n_eval,
+                    "env_kwargs": env_kwargs,
                     **hp,
                 },
             },
@@ -277,7 +287,6 @@ def main(argv: list[str] | None = None) -> Path:
             default=str,
         )
     )
-    env_kwargs = {"servo": args.servo, "space": args.space, **args.env_kwargs}
     venv = make_venv(args.env_id, args.vec_env, n_envs, args.seed, env_kwargs)
     timer = EnvTimer(venv)
     env = VecNormalize(timer, gamma=hp.get("gamma", 0.99)) if normalize else timer

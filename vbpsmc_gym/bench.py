@@ -9,7 +9,10 @@
    multithreaded ``mujoco.batch.Batch`` stepping the same N arms (``nstep=20``);
 4. where a single env's step goes beyond the physics: the compiled step with MuJoCo's
    ``mj_step1``/``mj_step2`` swapped for an empty function (the servo and its bookkeeping), and
-   ``env.step`` against the compiled step alone (the Python side).
+   ``env.step`` against the compiled step alone (the Python side);
+5. VB-PSMC again without MuJoCo's profiling timers, and then also with
+   ``skip_parked_collisions`` (as ``train/ppo.py`` runs it), its raw physics likewise: what the
+   skipped collision detection saves of the physics.
 
 Raw physics is timed twice. The issue's baseline steps the arm from its ``home`` keyframe with
 zero torque: the arm rests there, and MuJoCo's cost depends on the configuration (a resting
@@ -132,13 +135,17 @@ def measure(
     repeats: int = 5,
     wrapped: bool = False,
     control_dt: float = 0.02,
+    skip_parked_collisions: bool = False,
 ) -> dict[str, float]:
     """Time one configuration; returns seconds per step and the ratios to raw physics.
 
     Raw physics is ``mj_step(nstep=n_substeps)`` from ``home`` and the replay of the env's
-    own trajectory; ``wrapped`` times the env made by ``gym.make``, with its wrappers.
+    own trajectory, both on the env's model (with collision detection off, too, where
+    ``skip_parked_collisions`` turns it off); ``wrapped`` times the env made by ``gym.make``,
+    with its wrappers.
     """
-    kwargs = {"servo": servo, "space": space, "control_dt": control_dt}
+    kwargs = {"servo": servo, "space": space, "control_dt": control_dt,
+              "skip_parked_collisions": skip_parked_collisions}  # fmt: skip
     env = gym.make("VBPSMCArm-v0", **kwargs) if wrapped else None
     base = env.unwrapped if env is not None else VBPSMCArmEnv(**kwargs)
     stepper = env if env is not None else base
@@ -318,12 +325,24 @@ def main(argv: list[str] | None = None) -> None:
           f"{'same traj.':>10} {'ratio':>6}  (vbpsmc)")  # fmt: skip
     was_on = set_mujoco_timers(False)
     try:
-        for space in args.spaces:
-            r = measure("vbpsmc", space, args.steps, args.repeats)
-            rows.append({"table": "no_timers", "servo": "vbpsmc", "space": space, **r})
-            print(f"{space:6} {r['env_step_us']:7.1f}us {r['raw_mj_step_us']:9.1f}us "
-                  f"{r['ratio']:6.2f} {r['raw_same_trajectory_us']:8.1f}us "
-                  f"{r['ratio_same_trajectory']:6.2f}")  # fmt: skip
+        for table, skip in (("no_timers", False), ("no_timers_skip_parked", True)):
+            if skip:
+                print(f"and with skip_parked_collisions=True (raw physics likewise without "
+                      f"collision detection; saved: raw physics with it / without):\n"
+                      f"{'space':6} {'env.step':>9} {'mj_step x20':>11} {'ratio':>6} "
+                      f"{'same traj.':>10} {'ratio':>6} {'saved':>6}  (vbpsmc)")  # fmt: skip
+            for space in args.spaces:
+                r = measure("vbpsmc", space, args.steps, args.repeats,
+                            skip_parked_collisions=skip)  # fmt: skip
+                if skip:
+                    full = next(x for x in rows if x["table"] == "no_timers" and
+                                x["space"] == space)  # fmt: skip
+                    r["physics_saved"] = 1.0 - r["raw_mj_step_us"] / full["raw_mj_step_us"]
+                rows.append({"table": table, "servo": "vbpsmc", "space": space, **r})
+                saved = f" {r['physics_saved']:6.1%}" if skip else ""
+                print(f"{space:6} {r['env_step_us']:7.1f}us {r['raw_mj_step_us']:9.1f}us "
+                      f"{r['ratio']:6.2f} {r['raw_same_trajectory_us']:8.1f}us "
+                      f"{r['ratio_same_trajectory']:6.2f}{saved}")  # fmt: skip
     finally:
         set_mujoco_timers(was_on)
     if args.json is not None:
