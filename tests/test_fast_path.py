@@ -5,6 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import assert_same
 
 import vbpsmc_gym
 from vbpsmc_gym.envs import _mjcall
@@ -276,26 +277,12 @@ def _contact_rollout(skip: bool, servo: str, faults: str) -> tuple[list, int]:
     return out, contacts
 
 
-def _assert_same(a, b) -> None:
-    if isinstance(a, dict):
-        assert set(a) == set(b)
-        for k in a:
-            _assert_same(a[k], b[k])
-    elif isinstance(a, (list, tuple)):
-        assert len(a) == len(b)
-        for x, y in zip(a, b, strict=True):
-            _assert_same(x, y)
-    else:
-        a, b = np.asarray(a), np.asarray(b)
-        assert a.dtype == b.dtype and np.array_equal(a, b)
-
-
 @pytest.mark.parametrize("servo", ["pid", "vbpsmc"])
 @pytest.mark.parametrize("faults", ["none", "hard"])
 def test_skipping_parked_collisions_changes_nothing(servo: str, faults: str) -> None:
     """Collision detection off while the wall is parked: the same steps, contacts included."""
     (skipped, n_skipped), (full, n_full) = (_contact_rollout(s, servo, faults) for s in (1, 0))
-    _assert_same(skipped, full)
+    assert_same(skipped, full)
     assert n_skipped == n_full
     assert (n_full > 0) == (faults == "hard")  # the hard preset places the wall on the path
 

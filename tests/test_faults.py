@@ -20,6 +20,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import assert_same
 
 import vbpsmc_gym  # noqa: F401  (registers the env)
 from vbpsmc_gym import metrics
@@ -98,22 +99,6 @@ def record_of(env: gym.Env, steps: list[tuple]) -> dict[str, np.ndarray]:
     rec = metrics.collect([s[4]["substeps"] for s in steps])
     rec["target"] = env.unwrapped.command_target(rec["command"])
     return rec
-
-
-def assert_same(a: Any, b: Any, path: str = "") -> None:
-    """Bit-identical comparison of nested dicts / tuples / arrays / scalars."""
-    if isinstance(a, dict):
-        assert isinstance(b, dict) and set(a) == set(b), f"{path}: keys {set(a) ^ set(b)}"
-        for k in a:
-            assert_same(a[k], b[k], f"{path}.{k}")
-    elif isinstance(a, (list, tuple)):
-        assert isinstance(b, type(a)) and len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            assert_same(x, y, f"{path}[{i}]")
-    elif isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        np.testing.assert_array_equal(a, b, err_msg=path, strict=True)
-    else:
-        assert type(a) is type(b) and (a == b or (a != a and b != b)), f"{path}: {a!r} != {b!r}"
 
 
 def without_faults(info: dict[str, Any]) -> dict[str, Any]:

@@ -324,6 +324,7 @@ def main(argv: list[str] | None = None) -> None:
           f"physics likewise):\n{'space':6} {'env.step':>9} {'mj_step x20':>11} {'ratio':>6} "
           f"{'same traj.':>10} {'ratio':>6}  (vbpsmc)")  # fmt: skip
     was_on = set_mujoco_timers(False)
+    raw_full: dict[str, float] = {}  # raw mj_step with collision detection, by space
     try:
         for table, skip in (("no_timers", False), ("no_timers_skip_parked", True)):
             if skip:
@@ -335,9 +336,9 @@ def main(argv: list[str] | None = None) -> None:
                 r = measure("vbpsmc", space, args.steps, args.repeats,
                             skip_parked_collisions=skip)  # fmt: skip
                 if skip:
-                    full = next(x for x in rows if x["table"] == "no_timers" and
-                                x["space"] == space)  # fmt: skip
-                    r["physics_saved"] = 1.0 - r["raw_mj_step_us"] / full["raw_mj_step_us"]
+                    r["physics_saved"] = 1.0 - r["raw_mj_step_us"] / raw_full[space]
+                else:
+                    raw_full[space] = r["raw_mj_step_us"]
                 rows.append({"table": table, "servo": "vbpsmc", "space": space, **r})
                 saved = f" {r['physics_saved']:6.1%}" if skip else ""
                 print(f"{space:6} {r['env_step_us']:7.1f}us {r['raw_mj_step_us']:9.1f}us "

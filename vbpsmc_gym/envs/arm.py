@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any, ClassVar
 
@@ -594,13 +595,12 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         """
         m, obstacle = self.model, self._obstacle_geom
         ids = [g for g in range(m.ngeom) if g != obstacle]
-        found = []
-        for a, i in enumerate(ids):
-            for j in ids[a + 1 :]:
-                if (m.geom_contype[i] & m.geom_conaffinity[j]) or (
-                    m.geom_contype[j] & m.geom_conaffinity[i]
-                ):
-                    found.append((i, j))
+        found = [
+            (i, j)
+            for i, j in itertools.combinations(ids, 2)
+            if (m.geom_contype[i] & m.geom_conaffinity[j])
+            or (m.geom_contype[j] & m.geom_conaffinity[i])
+        ]
         found += [
             (int(g1), int(g2))
             for g1, g2 in zip(m.pair_geom1, m.pair_geom2, strict=True)
