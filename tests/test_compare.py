@@ -434,3 +434,23 @@ def test_sb3_policy_zip(tmp_path: Path) -> None:
     )
     assert float(row2["return"]) == pytest.approx(got2["return"], rel=1e-12)
     assert float(row2["return"]) != float(row["return"])
+
+
+@pytest.mark.parametrize("servo", ["pid", "vbpsmc"])
+def test_skipping_parked_collisions_changes_no_episode(servo: str) -> None:
+    """The comparison skips collision detection while the obstacle is parked: same episodes.
+
+    The ``contact`` event puts a wall on the path (contacts happen) and parks it again at the
+    next reset; rows and the substep record equal those of jobs that detect collisions always.
+    """
+    from helpers import assert_same
+
+    def job(skip: bool) -> compare.Job:
+        kwargs = {"speed_limit": 0.25, "skip_parked_collisions": skip}
+        return compare.Job(servo, "contact", 1, 2, "aggressive", "task", kwargs, True)
+
+    (rows_skip, rec_skip), (rows, rec) = compare.run_job(job(True)), compare.run_job(job(False))
+    assert any(r["peak_contact_force"] > 0 for r in rows)  # the wall was hit
+    assert_same(rows_skip, rows)
+    assert_same(rec_skip, rec)
+    assert compare.make_env(servo, "none").unwrapped.skip_parked_collisions

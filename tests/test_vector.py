@@ -192,3 +192,40 @@ def test_vector_env_with_events_equals_sync_vector_env(faults, skip: bool) -> No
     assert seen  # the events did happen
     native.close()
     sync.close()
+
+
+def test_parallel_kernel_steps_every_arm_once_as_the_serial_one() -> None:
+    """The threads take arms from a shared counter: the same numbers as one arm after another.
+
+    Nine arms (more than threads, an odd number), the ``hard`` events (contacts make some arms
+    cost more) and the time limit (arms reset instead of stepped, NEXT_STEP). Also with
+    numba's pool lowered to one thread at run time, where one thread runs every loop.
+    """
+    import numba
+
+    from vbpsmc_gym.envs import vector
+
+    n = 9
+    kwargs = {"num_envs": n, "vectorization_mode": "vector_entry_point", "faults": "hard"}
+    envs = [gym.make_vec("VBPSMCArm-v0", **kwargs) for _ in range(3)]
+    assert all(e.unwrapped._run is vector.run_batch_parallel for e in envs) or (
+        numba.config.NUMBA_NUM_THREADS == 1
+    )
+    envs[1].unwrapped._run = vector.run_batch_serial
+    outs = [e.reset(seed=21) for e in envs]
+    _same(outs[0], outs[1])
+    rng = np.random.default_rng(8)
+    threads = numba.get_num_threads()
+    try:
+        for _ in range(envs[0].unwrapped.max_episode_steps + 10):
+            actions = rng.uniform(-1, 1, (n, 2))
+            outs = [e.step(actions) for e in envs[:2]]
+            numba.set_num_threads(1)
+            outs.append(envs[2].step(actions))
+            numba.set_num_threads(threads)
+            _same(outs[0], outs[1])
+            _same(outs[0], outs[2])
+    finally:
+        numba.set_num_threads(threads)
+    for e in envs:
+        e.close()

@@ -132,12 +132,18 @@ def episode_seed(seed: int, episode: int) -> int:
 
 
 def make_env(servo: str, fault: str, space: str = "task", **env_kwargs: Any):
-    """``VBPSMCArm-v0`` with ``servo`` in ``space``, recording substeps, wrapped with ``fault``."""
+    """``VBPSMCArm-v0`` with ``servo`` in ``space``, recording substeps, wrapped with ``fault``.
+
+    MuJoCo's collision detection is skipped while the obstacle is parked
+    (``skip_parked_collisions``, unless ``env_kwargs`` says otherwise): the same episodes bit
+    for bit, with less physics per step.
+    """
     import gymnasium as gym
 
     import vbpsmc_gym  # noqa: F401
     from vbpsmc_gym.faults import apply_faults
 
+    env_kwargs = {"skip_parked_collisions": True, **env_kwargs}
     env = gym.make("VBPSMCArm-v0", servo=servo, space=space, record_substeps=True, **env_kwargs)
     return apply_faults(env, fault)
 

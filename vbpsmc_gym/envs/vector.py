@@ -4,8 +4,9 @@
 :class:`VBPSMCArmVectorEnv`. It holds N :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv` (their
 models, data, servos and random generators) but steps all of them in one numba call that runs
 each arm's compiled step (``_kernels.run_row`` on the arm's row of a table of context rows) on
-its own thread, computes rewards and terminations in a second compiled call, and builds the
-batched ``info`` with numpy instead of N Python dicts. Per env it behaves exactly as the single env
+numba's threads (each takes the next arm not yet stepped), computes rewards and terminations
+in a second compiled call, and builds the batched ``info`` with numpy instead of N Python
+dicts. Per env it behaves exactly as the single env
 under Gymnasium's ``SyncVectorEnv``: same observations, rewards, infos and autoreset
 (``NEXT_STEP``), bit for bit.
 
@@ -25,29 +26,60 @@ from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import gymnasium as gym
+import numba
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs.arm import VBPSMCArmEnv
 
 
+@intrinsic
+def _fetch_add(typingctx, counter, value):  # pragma: no cover - compiled
+    """``counter[0] += value`` as one atomic operation; returns the old ``counter[0]``."""
+    sig = types.int64(counter, types.int64)
+
+    def codegen(context, builder, signature, args):
+        ty = signature.args[0]
+        arr = context.make_array(ty)(context, builder, args[0])
+        zero = context.get_constant(types.intp, 0)
+        ptr = cgutils.get_item_pointer(context, builder, ty, arr, [zero])
+        return builder.atomic_rmw("add", ptr, args[1], "seq_cst")
+
+    return sig, codegen
+
+
 @njit(cache=True, parallel=True)
-def run_batch_parallel(active, table):  # pragma: no cover - compiled
-    """Step every active env (one per thread) with the single env's compiled step."""
-    for e in prange(table.shape[0]):
-        if active[e]:
-            kern.run_row(table[e])
+def run_batch_parallel(active, table, threads):  # pragma: no cover - compiled
+    """Step every active env with the single env's compiled step, on ``threads`` threads.
+
+    Each thread takes the next arm not yet taken (an atomic counter) until none is left,
+    instead of a fixed share of them: the calling thread starts at once, while a worker that
+    idled between steps joins later, and arms that cost more (contacts) do not hold the
+    others up. Inside PPO (``train/ppo.py``, 2 cores) the 8-arm call took 159-165 µs this way
+    against 178-196 µs with a fixed half per thread, timed in alternate steps of one run.
+    Which thread steps an arm changes nothing in its numbers.
+    """
+    counter = np.zeros(1, np.int64)
+    n = table.shape[0]
+    for _ in prange(threads):
+        e = _fetch_add(counter, 1)
+        while e < n:
+            if active[e]:
+                kern.run_row(table[e])
+            e = _fetch_add(counter, 1)
 
 
 # The same loop without threads, for a single arm (waking the thread pool would cost more than
 # it saves). A function of its own: numba's disk cache keys on the function, not its flags, so
 # one Python function compiled twice would load one version for both.
 @njit(cache=True)
-def run_batch_serial(active, table):  # pragma: no cover - compiled
-    """Step every active env, one after the other."""
+def run_batch_serial(active, table, threads):  # pragma: no cover - compiled
+    """Step every active env, one after the other (``threads`` is ignored)."""
     for e in range(table.shape[0]):
         if active[e]:
             kern.run_row(table[e])
@@ -230,10 +262,10 @@ class VBPSMCArmVectorEnv(VectorEnv):
             env._action, env._goal, env._proxy = self._act[i], self._goal[i], self._proxy[i]
             env._act_in, env._noise, env._ctx = self._act_in[i], self._noise[i], self._table[i]
             env._bind()
-        import numba
-
-        threads = numba.config.NUMBA_NUM_THREADS
-        self._run = run_batch_parallel if (n > 1 and threads > 1) else run_batch_serial
+        # Up to one loop over the arms per thread of numba's pool (numba.set_num_threads may
+        # lower the threads at run time: a thread then runs several loops, the first takes all).
+        self._threads = min(n, numba.config.NUMBA_NUM_THREADS)
+        self._run = run_batch_parallel if self._threads > 1 else run_batch_serial
 
     def __getstate__(self) -> dict[str, Any]:
         """Not picklable: the arms' arrays are rows of the vector env's (copies would split)."""
@@ -306,7 +338,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
                 env._draw_noise()  # into its row of self._noise
             env._bind_if_stale()
         t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
-        self._run(stepping, self._table)
+        self._run(stepping, self._table, self._threads)
 
         # math.hypot of the end effector's offsets from the goals, as the single env (numpy's
         # hypot may differ in the last bit).
