@@ -4,11 +4,11 @@
 :class:`VBPSMCArmVectorEnv`. It holds N :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv` (their
 models, data, servos and random generators) but steps all of them in one numba call that runs
 each arm's compiled step (``_kernels.run_row`` on the arm's row of a table of context rows) on
-numba's threads (each takes the next arm not yet stepped), computes rewards and terminations
-in a second compiled call, and builds the batched ``info`` with numpy instead of N Python
-dicts. Per env it behaves exactly as the single env
-under Gymnasium's ``SyncVectorEnv``: same observations, rewards, infos and autoreset
-(``NEXT_STEP``), bit for bit.
+numba's threads (each its block of arms, then helping with the others'), computes rewards and
+terminations in a second compiled call, and builds the batched ``info`` with numpy instead of
+N Python dicts. Per env it behaves exactly as the single env under Gymnasium's
+``SyncVectorEnv``: same observations, rewards, infos and autoreset (``NEXT_STEP``), bit for
+bit.
 
 The abnormal events of :mod:`vbpsmc_gym.faults` work here too (``faults=``): each arm gets
 its own wrapper chain, whose ``before_step``/``after_step`` hooks run around the batched step.
@@ -39,16 +39,16 @@ from vbpsmc_gym.envs.arm import VBPSMCArmEnv
 
 
 @intrinsic
-def _fetch_add(typingctx, counter, value):  # pragma: no cover - compiled
-    """``counter[0] += value`` as one atomic operation; returns the old ``counter[0]``."""
-    sig = types.int64(counter, types.int64)
+def _claim(typingctx, claimed, index):  # pragma: no cover - compiled
+    """Set ``claimed[index]`` to 1 in one atomic operation; True if it was 0 before."""
+    sig = types.boolean(claimed, types.intp)
 
     def codegen(context, builder, signature, args):
         ty = signature.args[0]
         arr = context.make_array(ty)(context, builder, args[0])
-        zero = context.get_constant(types.intp, 0)
-        ptr = cgutils.get_item_pointer(context, builder, ty, arr, [zero])
-        return builder.atomic_rmw("add", ptr, args[1], "seq_cst")
+        ptr = cgutils.get_item_pointer(context, builder, ty, arr, [args[1]])
+        old = builder.atomic_rmw("xchg", ptr, context.get_constant(types.int64, 1), "seq_cst")
+        return builder.icmp_unsigned("==", old, context.get_constant(types.int64, 0))
 
     return sig, codegen
 
@@ -57,21 +57,32 @@ def _fetch_add(typingctx, counter, value):  # pragma: no cover - compiled
 def run_batch_parallel(active, table, threads):  # pragma: no cover - compiled
     """Step every active env with the single env's compiled step, on ``threads`` threads.
 
-    Each thread takes the next arm not yet taken (an atomic counter) until none is left,
-    instead of a fixed share of them: the calling thread starts at once, while a worker that
-    idled between steps joins later, and arms that cost more (contacts) do not hold the
-    others up. Inside PPO (``train/ppo.py``, 2 cores) the 8-arm call took 159-165 µs this way
-    against 178-196 µs with a fixed half per thread, timed in alternate steps of one run.
+    Thread ``t`` steps its own share of the arms (a contiguous block, the same at every step,
+    so an arm's data stays in that core's caches), then helps with the others' blocks from
+    their far ends. Every arm is claimed once, by an atomic flag: an owner stops at the first
+    arm of its block that a helper took, a helper at the first arm already taken. So a thread
+    that starts late (a worker that idled between steps) or arms that cost more (contacts)
+    do not hold the others up. Inside PPO (``train/ppo.py``, 2 cores, the kernels alternated
+    step by step in one run) the 8-arm call took 158-164 µs, against 179-197 µs with fixed
+    halves (numba's ``prange`` over the arms) and 163-186 µs with every arm to whichever
+    thread is free (no cache affinity); in a tight loop all three cost the same within 4%.
     Which thread steps an arm changes nothing in its numbers.
     """
-    counter = np.zeros(1, np.int64)
     n = table.shape[0]
-    for _ in prange(threads):
-        e = _fetch_add(counter, 1)
-        while e < n:
+    claimed = np.zeros(n, np.int64)
+    for t in prange(threads):
+        e, end = t * n // threads, (t + 1) * n // threads
+        while e < end and _claim(claimed, e):  # its own block, from the front
             if active[e]:
                 kern.run_row(table[e])
-            e = _fetch_add(counter, 1)
+            e += 1
+        for k in range(1, threads):  # the others' blocks, each from its end
+            c = (t + k) % threads
+            e, first = (c + 1) * n // threads - 1, c * n // threads
+            while e >= first and _claim(claimed, e):
+                if active[e]:
+                    kern.run_row(table[e])
+                e -= 1
 
 
 # The same loop without threads, for a single arm (waking the thread pool would cost more than
