@@ -229,3 +229,23 @@ def test_parallel_kernel_steps_every_arm_once_as_the_serial_one() -> None:
         numba.set_num_threads(threads)
     for e in envs:
         e.close()
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3, 5, 12])
+def test_parallel_kernel_claims_each_active_arm_once(threads: int) -> None:
+    """Any number of blocks (fewer or more than arms, than numba's threads): each active arm is
+    stepped exactly once (its clock advances one env step), an inactive one not at all."""
+    from vbpsmc_gym.envs import vector
+
+    n = 9
+    env = VBPSMCArmVectorEnv(n)
+    env.reset(seed=4)
+    active = np.ones(n, dtype=bool)
+    active[[2, 7]] = False
+    step = env.envs[0].n_substeps * env.envs[0].model.opt.timestep
+    for k in range(1, 4):
+        vector.run_batch_parallel(active, env._table, threads)
+        times = np.array([e.data.time for e in env.envs])
+        np.testing.assert_allclose(times[active], k * step, rtol=0, atol=1e-12)
+        assert np.all(times[~active] == 0.0)
+    env.close()
