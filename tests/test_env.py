@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 import pytest
 from gymnasium import spaces
+from helpers import assert_same
 
 import vbpsmc_gym
 from vbpsmc_gym.servos import PID, PSMC, VBPSMC
@@ -72,18 +73,6 @@ def to_action(env: gym.Env, command: np.ndarray) -> np.ndarray:
 
 def site_id(env: gym.Env) -> int:
     return mujoco.mj_name2id(env.unwrapped.model, mujoco.mjtObj.mjOBJ_SITE, "end_effector")
-
-
-def assert_same(a: Any, b: Any, path: str = "") -> None:
-    """Bit-identical comparison of nested dicts / arrays / scalars."""
-    if isinstance(a, dict):
-        assert isinstance(b, dict) and set(a) == set(b), f"{path}: keys {set(a) ^ set(b)}"
-        for k in a:
-            assert_same(a[k], b[k], f"{path}.{k}")
-    elif isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        np.testing.assert_array_equal(a, b, err_msg=path, strict=True)
-    else:
-        assert type(a) is type(b) and (a == b or (a != a and b != b)), f"{path}: {a!r} != {b!r}"
 
 
 def rollout(env: gym.Env, seed: int, n: int, action_seed: int = 123, **reset_kw: Any) -> list:

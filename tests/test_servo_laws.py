@@ -152,6 +152,11 @@ def run_pkg(servo: Any, pds: np.ndarray, ps: np.ndarray, pd0: Any = None) -> dic
     return {k: np.stack(v) for k, v in rec.items()}
 
 
+#: Added to every force tolerance: below float64's smallest normal number (2.2e-308) values
+#: are subnormal and carry no relative precision, and hypothesis draws such inputs.
+SUBNORMAL = float(np.finfo(np.float64).tiny)
+
+
 def force_scale(ref_out: dict[str, np.ndarray]) -> float:
     """Force scale of a run: max of |f|, |f*| and the magnitudes of the summed terms of f*."""
     s = max(np.max(ref_out["scale"]), np.max(np.abs(ref_out["f"])))
@@ -161,7 +166,7 @@ def force_scale(ref_out: dict[str, np.ndarray]) -> float:
 def assert_matches(pkg: dict[str, np.ndarray], ref: dict[str, np.ndarray], law: str) -> None:
     """Package outputs equal the reference within ``RTOL`` of the run's scales."""
     fs = force_scale(ref)
-    atol_f = RTOL * fs
+    atol_f = RTOL * fs + SUBNORMAL
     np.testing.assert_allclose(pkg["f"], ref["f"], rtol=0, atol=atol_f, err_msg="f(k)")
     if law == "pid":
         assert np.all(np.isnan(pkg["u_star"])) and np.all(np.isnan(pkg["u"]))
@@ -294,7 +299,7 @@ def test_batch_rows_are_independent_servos(law: str, data: st.DataObject) -> Non
         assert_matches(row, row_ref, law)
         assert_matches({k: v[:, i] for k, v in batch.items()}, row_ref, law)
         np.testing.assert_allclose(
-            batch["f"][:, i], row["f"], rtol=0, atol=1e-12 * force_scale(row_ref)
+            batch["f"][:, i], row["f"], rtol=0, atol=1e-12 * force_scale(row_ref) + SUBNORMAL
         )
 
 
@@ -388,7 +393,7 @@ def test_vbpsmc_equals_psmc_below_velocity_bound(data: st.DataObject) -> None:
     assume(np.all(np.linalg.norm(ref["u_star"], axis=-1) <= g["V"]))
     vb = run_pkg(VBPSMC(**g), pds, ps)
     ps_ = run_pkg(PSMC(**{k: g[k] for k in "KBLTFH"}), pds, ps)
-    tol = RTOL * force_scale(ref)
+    tol = RTOL * force_scale(ref) + SUBNORMAL
     np.testing.assert_allclose(vb["f"], ps_["f"], rtol=0, atol=tol)
     np.testing.assert_allclose(vb["f_star"], ps_["f_star"], rtol=0, atol=tol)
     np.testing.assert_allclose(vb["u"], vb["u_star"], rtol=0, atol=0)
@@ -406,7 +411,7 @@ def test_vbpsmc_with_infinite_v_is_psmc(norm: str, data: st.DataObject) -> None:
     vb = run_pkg(VBPSMC(V=INF, norm=norm, **g), pds, ps)
     ps_ = run_pkg(PSMC(norm=norm, **g), pds, ps)
     ref = run_ref(Ref("psmc", norm, **g), pds, ps)
-    tol = RTOL * force_scale(ref)
+    tol = RTOL * force_scale(ref) + SUBNORMAL
     for k in ("f", "f_star", "u_star", "u"):
         np.testing.assert_allclose(vb[k], ps_[k], rtol=1e-9, atol=tol, err_msg=k)
 
@@ -459,8 +464,7 @@ def test_psmc_infinite_f_equals_pid_from_reset(data: st.DataObject) -> None:
     pid = run_pkg(PID(**{k: g[k] for k in "KBLT"}), pds, ps)
     ref = run_ref(Ref("pid", **g), pds, ps)
     tol = 1e-8 * max(force_scale(ref), force_scale(run_ref(Ref("psmc", **g), pds, ps)))
-    # + 1e-300: subnormal inputs (hypothesis draws them) carry no relative precision.
-    np.testing.assert_allclose(psmc["f"], pid["f"], rtol=0, atol=tol + 1e-300)
+    np.testing.assert_allclose(psmc["f"], pid["f"], rtol=0, atol=tol + SUBNORMAL)
     sa = float(np.max(ref["a_scale"]))
     np.testing.assert_allclose(psmc["a"], pid["a"], rtol=1e-8, atol=1e-8 * sa)
 
@@ -478,7 +482,7 @@ def test_vbpsmc_equals_pid_below_both_bounds(data: st.DataObject) -> None:
     assume(np.all(np.linalg.norm(ref["f_star"], axis=-1) <= g["F"]))
     vb = run_pkg(VBPSMC(**g), pds, ps)
     pid = run_pkg(PID(**{k: g[k] for k in "KBLT"}), pds, ps)
-    tol = 1e-8 * force_scale(ref)
+    tol = 1e-8 * force_scale(ref) + SUBNORMAL
     np.testing.assert_allclose(vb["f"], pid["f"], rtol=0, atol=tol)
 
 

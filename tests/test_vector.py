@@ -6,23 +6,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
+from helpers import assert_same
 
 import vbpsmc_gym  # noqa: F401
 from vbpsmc_gym.envs.vector import VBPSMCArmVectorEnv
-
-
-def _same(a, b, path: str = "") -> None:
-    if isinstance(a, tuple):
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            _same(x, y, f"{path}[{i}]")
-    elif isinstance(a, dict):
-        assert set(a) == set(b), (path, set(a) ^ set(b))
-        for k in a:
-            _same(a[k], b[k], f"{path}/{k}")
-    else:
-        a, b = np.asarray(a), np.asarray(b)
-        assert a.dtype == b.dtype, (path, a.dtype, b.dtype)
-        assert np.array_equal(a, b), path
 
 
 @pytest.mark.parametrize(
@@ -39,7 +26,7 @@ def test_vector_env_equals_sync_vector_env(kwargs: dict) -> None:
                           **kwargs)  # fmt: skip
     assert isinstance(native.unwrapped, VBPSMCArmVectorEnv)
     sync = gym.make_vec("VBPSMCArm-v0", num_envs=n, vectorization_mode="sync", **kwargs)
-    _same(native.reset(seed=11), sync.reset(seed=11))
+    assert_same(native.reset(seed=11), sync.reset(seed=11))
     rng = np.random.default_rng(1)
     steps = 2 * native.unwrapped.max_episode_steps + 5  # two autoresets
     for t in range(steps):
@@ -49,7 +36,7 @@ def test_vector_env_equals_sync_vector_env(kwargs: dict) -> None:
         out_native, out_sync = native.step(actions), sync.step(actions)
         for a, b in zip(out_native[:4], out_sync[:4], strict=True):
             assert np.array_equal(a, b), t
-        _same(out_native[4], out_sync[4])
+        assert_same(out_native[4], out_sync[4])
     native.close()
     sync.close()
 
@@ -146,12 +133,12 @@ def test_diverging_arms_terminate_as_in_sync_vector_env(unlimited_model) -> None
     native = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="vector_entry_point",
                           **kwargs)  # fmt: skip
     sync = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="sync", **kwargs)
-    _same(native.reset(seed=2), sync.reset(seed=2))
+    assert_same(native.reset(seed=2), sync.reset(seed=2))
     diverged, mixed = np.zeros(3, dtype=bool), False
     for _ in range(8):
         actions = np.full((3, 2), 0.5, np.float32)
         out_native, out_sync = native.step(actions), sync.step(actions)
-        _same(out_native, out_sync)
+        assert_same(out_native, out_sync)
         terminated, info = out_native[2], out_native[4]
         if terminated.any():
             assert info["sim_unstable"][terminated].all()
@@ -180,13 +167,13 @@ def test_vector_env_with_events_equals_sync_vector_env(faults, skip: bool) -> No
     sync = SyncVectorEnv(
         [lambda: apply_faults(gym.make("VBPSMCArm-v0", record_substeps=True), faults)] * n
     )
-    _same(native.reset(seed=5), sync.reset(seed=5))
+    assert_same(native.reset(seed=5), sync.reset(seed=5))
     rng = np.random.default_rng(3)
     seen = set()
     for _ in range(native.unwrapped.max_episode_steps + 30):  # through an autoreset
         actions = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
         out_native, out_sync = native.step(actions), sync.step(actions)
-        _same(out_native, out_sync)
+        assert_same(out_native, out_sync)
         faults_info = out_native[4].get("faults", {})
         seen |= {k for k, v in faults_info.items() if not k.startswith("_") and v.any()}
     assert seen  # the events did happen
@@ -213,7 +200,7 @@ def test_parallel_kernel_steps_every_arm_once_as_the_serial_one() -> None:
     )
     envs[1].unwrapped._run = vector.run_batch_serial
     outs = [e.reset(seed=21) for e in envs]
-    _same(outs[0], outs[1])
+    assert_same(outs[0], outs[1])
     rng = np.random.default_rng(8)
     threads = numba.get_num_threads()
     try:
@@ -223,8 +210,8 @@ def test_parallel_kernel_steps_every_arm_once_as_the_serial_one() -> None:
             numba.set_num_threads(1)
             outs.append(envs[2].step(actions))
             numba.set_num_threads(threads)
-            _same(outs[0], outs[1])
-            _same(outs[0], outs[2])
+            assert_same(outs[0], outs[1])
+            assert_same(outs[0], outs[2])
     finally:
         numba.set_num_threads(threads)
     for e in envs:
