@@ -50,8 +50,31 @@ def test_metadata_spaces_and_errors() -> None:
         envs.step(np.zeros((3, 2)))
     with pytest.raises(ValueError, match="num_envs"):
         VBPSMCArmVectorEnv(0)
-    with pytest.raises(ValueError, match="render"):
-        VBPSMCArmVectorEnv(2, render_mode="rgb_array")
+    with pytest.raises(ValueError, match="render_mode"):
+        VBPSMCArmVectorEnv(2, render_mode="human")
+    with pytest.raises(ValueError, match="render_mode"):
+        VBPSMCArmVectorEnv(2, render_mode="depth")
+
+
+def test_rgb_array_frames_equal_sync_vector_env() -> None:
+    """``render()``: one frame per arm, the same pixels as ``SyncVectorEnv``'s (EGL)."""
+    kwargs = {"num_envs": 2, "render_mode": "rgb_array", "width": 64, "height": 48}
+    native = gym.make_vec("VBPSMCArm-v0", vectorization_mode="vector_entry_point", **kwargs)
+    sync = gym.make_vec("VBPSMCArm-v0", vectorization_mode="sync", **kwargs)
+    assert native.render_mode == sync.render_mode == "rgb_array"
+    native.reset(seed=3)
+    sync.reset(seed=3)
+    actions = np.array([[0.9, -0.9], [-0.5, 0.7]])
+    for _ in range(4):
+        frames = native.render()
+        assert_same(frames, sync.render())
+        assert len(frames) == 2 and frames[0].shape == (48, 64, 3)
+        assert not np.array_equal(frames[0], frames[1])  # two arms, two states
+        native.step(actions)
+        sync.step(actions)
+    assert not np.array_equal(frames[0], native.render()[0])  # the arm moved
+    native.close()
+    sync.close()
 
 
 def test_same_step_autoreset_reports_final_observation() -> None:
@@ -91,6 +114,35 @@ def test_sb3_adapter_equals_dummy_vec_env() -> None:
                 assert a["episode"]["r"] == b["episode"]["r"]
                 assert a["episode"]["l"] == b["episode"]["l"]
                 assert a["TimeLimit.truncated"] == b["TimeLimit.truncated"]
+
+
+def test_sb3_adapter_renders_as_dummy_vec_env() -> None:
+    """SB3's ``render`` tiles the arms' frames: the same image as ``DummyVecEnv``'s."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from vbpsmc_gym.sb3 import make_sb3_vec_env
+
+    kwargs = {"render_mode": "rgb_array", "width": 64, "height": 48}
+    dummy, native = (
+        make_vec_env("VBPSMCArm-v0", n_envs=3, env_kwargs=kwargs),
+        make_sb3_vec_env(3, **kwargs),
+    )
+    assert native.render_mode == dummy.render_mode == "rgb_array"
+    dummy.seed(6)
+    native.seed(6)
+    dummy.reset()
+    native.reset()
+    actions = np.tile([0.8, -0.6], (3, 1)).astype(np.float32)
+    for _ in range(3):
+        dummy.step(actions)
+        native.step(actions)
+    image = native.render()
+    assert image.shape == (96, 128, 3)  # 3 frames tiled 2 x 2, as SB3 does
+    assert_same(image, dummy.render())
+    plain = make_sb3_vec_env(2)
+    plain.reset()
+    with pytest.warns(UserWarning, match="render mode"):
+        assert plain.get_images() == [None, None]
 
 
 class _ObsPolicy:

@@ -14,6 +14,7 @@ N arms stepped by one compiled call:
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -110,6 +111,21 @@ class SB3VecEnv(VecEnv):
                                 "t": round(time.time() - self._start, 6)}  # fmt: skip
                 self._returns[i], self._lengths[i] = 0.0, 0
         return obs, rewards.astype(np.float32), dones, infos
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """One frame per arm (``render_mode="rgb_array"``).
+
+        For SB3's ``render``, which tiles them, and ``VecVideoRecorder``. As SB3's
+        ``DummyVecEnv``: a warning and ``None``s without that render mode.
+        """
+        if self.render_mode != "rgb_array":
+            warnings.warn(
+                f"The render mode is {self.render_mode}, but this method assumes it is "
+                "`rgb_array` to obtain images.",
+                stacklevel=2,
+            )
+            return [None] * self.num_envs
+        return list(self.venv.render())
 
     def close(self) -> None:
         """Close the vector env."""

@@ -14,8 +14,8 @@ The abnormal events of :mod:`vbpsmc_gym.faults` work here too (``faults=``): eac
 its own wrapper chain, whose ``before_step``/``after_step`` hooks run around the batched step.
 
 When to use it: many arms in one process (RL with a large batch, parameter sweeps). Use
-``SubprocVecEnv``/``AsyncVectorEnv`` instead for rendering, other wrappers around the single
-envs, or more cores than one process uses well.
+``SubprocVecEnv``/``AsyncVectorEnv`` instead for a viewer window (``render_mode="human"``),
+other wrappers around the single envs, or more cores than one process uses well.
 """
 
 from __future__ import annotations
@@ -203,7 +203,9 @@ class VBPSMCArmVectorEnv(VectorEnv):
             chain, whose hooks run around the batched step; ``info["faults"]`` batches their
             flags. The same as ``SyncVectorEnv`` of ``apply_faults(gym.make(...), faults)``.
         **env_kwargs: Keywords of :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv` (every arm gets
-            the same; ``render_mode`` is not supported).
+            the same). ``render_mode="rgb_array"``: :meth:`render` returns one frame per arm,
+            as ``SyncVectorEnv``; ``"human"`` is refused (a window per arm: use
+            ``SyncVectorEnv``).
 
     Example:
         >>> import gymnasium as gym, vbpsmc_gym
@@ -229,8 +231,12 @@ class VBPSMCArmVectorEnv(VectorEnv):
 
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if env_kwargs.get("render_mode") is not None:
-            raise ValueError("the vector env does not render; use SyncVectorEnv for that")
+        render_mode = env_kwargs.get("render_mode")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(
+                f"render_mode must be None or 'rgb_array' in the vector env, got {render_mode!r}"
+                " (for 'human', a window per arm, use SyncVectorEnv)"
+            )
         mode = AutoresetMode(autoreset_mode)
         if mode == AutoresetMode.DISABLED:
             raise ValueError("autoreset_mode must be NEXT_STEP or SAME_STEP")
@@ -246,7 +252,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         e0 = self.envs[0]
         self.max_episode_steps = int(max_episode_steps or MAX_EPISODE_STEPS)
         self.metadata = {**e0.metadata, "autoreset_mode": mode}
-        self.render_mode = None
+        self.render_mode = render_mode
         self.single_observation_space = e0.observation_space
         self.single_action_space = e0.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -447,6 +453,13 @@ class VBPSMCArmVectorEnv(VectorEnv):
         for key, cols in kern.record_fields(2).items():
             sub[key] = np.ascontiguousarray(rec[:, :, cols])
         return sub
+
+    def render(self) -> tuple[np.ndarray | None, ...]:
+        """One frame per arm of its current state (``render_mode="rgb_array"``).
+
+        As ``SyncVectorEnv``: without a render mode every arm warns and gives ``None``.
+        """
+        return tuple(env.render() for env in self.envs)
 
     def close_extras(self, **kwargs: Any) -> None:
         """Close the arms."""
