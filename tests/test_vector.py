@@ -234,7 +234,7 @@ def test_vector_env_with_events_equals_sync_vector_env(faults, skip: bool) -> No
 
 
 def test_parallel_kernel_steps_every_arm_once_as_the_serial_one() -> None:
-    """The threads take arms from a shared counter: the same numbers as one arm after another.
+    """The threads claim arms (own block, then the others'): the same numbers as one loop.
 
     Nine arms (more than threads, an odd number), the ``hard`` events (contacts make some arms
     cost more) and the time limit (arms reset instead of stepped, NEXT_STEP). Also with

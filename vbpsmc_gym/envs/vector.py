@@ -63,9 +63,10 @@ def run_batch_parallel(active, table, threads):  # pragma: no cover - compiled
     arm of its block that a helper took, a helper at the first arm already taken. So a thread
     that starts late (a worker that idled between steps) or arms that cost more (contacts)
     do not hold the others up. Inside PPO (``train/ppo.py``, 2 cores, the kernels alternated
-    step by step in one run) the 8-arm call took 158-164 µs, against 179-197 µs with fixed
-    halves (numba's ``prange`` over the arms) and 163-186 µs with every arm to whichever
-    thread is free (no cache affinity); in a tight loop all three cost the same within 4%.
+    step by step in three 100k-step runs) the 8-arm call took 158-164 µs, against 179-197 µs
+    with fixed halves (numba's ``prange`` over the arms) and 163-186 µs with every arm to
+    whichever thread is free (no cache affinity); in a tight loop all three cost the same
+    within 4%.
     Which thread steps an arm changes nothing in its numbers.
     """
     n = table.shape[0]
@@ -85,9 +86,8 @@ def run_batch_parallel(active, table, threads):  # pragma: no cover - compiled
                 e -= 1
 
 
-# The same loop without threads, for a single arm (waking the thread pool would cost more than
-# it saves). A function of its own: numba's disk cache keys on the function, not its flags, so
-# one Python function compiled twice would load one version for both.
+# One loop over the arms without threads, for a single arm or a one-thread pool (waking the
+# thread pool would cost more than it saves, and nothing needs claiming).
 @njit(cache=True)
 def run_batch_serial(active, table, threads):  # pragma: no cover - compiled
     """Step every active env, one after the other (``threads`` is ignored)."""
