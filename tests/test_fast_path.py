@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -333,3 +335,38 @@ def test_skipping_parked_collisions_needs_a_model_where_only_the_obstacle_collid
                                               "</contact>\n  <actuator>"))  # fmt: skip
     with pytest.raises(ValueError, match=r"upper_arm.*base|base.*upper_arm"):
         gym.make("VBPSMCArm-v0", model_file=str(pair), skip_parked_collisions=True)
+
+
+@pytest.mark.skipif(
+    not (3, 10) <= sys.version_info[:2] < (3, 12),
+    reason="the port is of CPython 3.10/3.11's math.hypot (3.12 squares with fma)",
+)
+def test_compiled_hypot_is_pythons_bit_for_bit() -> None:
+    """The distance of every env (``_kernels.hypot``) is CPython's ``math.hypot``, to the bit.
+
+    Inputs from the env's range (centimetres to a metre, one coordinate much smaller than the
+    other), random bit patterns (every exponent, NaNs, infinities), subnormals (CPython's
+    division branch), huge values and the special values pairwise.
+    """
+    import math
+
+    from vbpsmc_gym.envs import _kernels as kern
+
+    rng = np.random.default_rng(3)
+    n = 100_000
+    special = [0.0, -0.0, 1.0, -3.0, 4.0, math.inf, -math.inf, math.nan, 5e-324,
+               2.2250738585072014e-308, 2.225073858507201e-308, 1.7976931348623157e308, 1e-160,
+               1e160]  # fmt: skip
+    sx, sy = np.meshgrid(special, special)
+    families = {
+        "env": (rng.normal(0, 0.2, n), rng.normal(0, 0.2, n) * 10.0 ** rng.uniform(-8, 1, n)),
+        "bits": tuple(rng.integers(0, 2**64, (2, n), dtype=np.uint64).view(np.float64)),
+        "subnormal": tuple(rng.uniform(-1, 1, (2, n)) * 2.0 ** rng.integers(-1074, -1000, (2, n))),
+        "huge": tuple(rng.uniform(-1, 1, (2, n)) * 2.0 ** rng.integers(1000, 1024, (2, n))),
+        "special": (sx.ravel(), sy.ravel()),
+    }
+    for name, (xs, ys) in families.items():
+        got = np.array([kern.hypot(x, y) for x, y in zip(xs.tolist(), ys.tolist(), strict=True)])
+        want = np.array(list(map(math.hypot, xs.tolist(), ys.tolist())))
+        same = (got.view(np.int64) == want.view(np.int64)) | (np.isnan(got) & np.isnan(want))
+        assert same.all(), (name, xs[~same][:3], ys[~same][:3], got[~same][:3], want[~same][:3])

@@ -247,10 +247,10 @@ def test_parallel_kernel_steps_every_arm_once_as_the_serial_one() -> None:
     n = 9
     kwargs = {"num_envs": n, "vectorization_mode": "vector_entry_point", "faults": "hard"}
     envs = [gym.make_vec("VBPSMCArm-v0", **kwargs) for _ in range(3)]
-    assert all(e.unwrapped._run is vector.run_batch_parallel for e in envs) or (
+    assert all(e.unwrapped._run is vector.step_parallel for e in envs) or (
         numba.config.NUMBA_NUM_THREADS == 1
     )
-    envs[1].unwrapped._run = vector.run_batch_serial
+    envs[1].unwrapped._run = vector.step_serial
     outs = [e.reset(seed=21) for e in envs]
     assert_same(outs[0], outs[1])
     rng = np.random.default_rng(8)

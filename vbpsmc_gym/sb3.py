@@ -13,6 +13,7 @@ N arms stepped by one compiled call:
 
 from __future__ import annotations
 
+import operator
 import time
 import warnings
 from collections.abc import Sequence
@@ -30,9 +31,9 @@ _FLOAT_KEYS = ("cost", "ee_speed_max", "force_max", "distance")
 _FLAG_KEYS = ("is_success", "sim_unstable")
 #: The per-step info entries passed on to SB3 (callbacks and Monitor read them).
 INFO_KEYS = _FLOAT_KEYS + _FLAG_KEYS
-# Their rows in the vector env's blocks (lists: numpy's fancy index).
-_FLOAT_ROWS = [FLOAT_INFO.index(k) for k in _FLOAT_KEYS]
-_FLAG_ROWS = [FLAG_INFO.index(k) for k in _FLAG_KEYS]
+# Pick their rows out of the vector env's blocks (as lists).
+_FLOAT_ROWS = operator.itemgetter(*(FLOAT_INFO.index(k) for k in _FLOAT_KEYS))
+_FLAG_ROWS = operator.itemgetter(*(FLAG_INFO.index(k) for k in _FLAG_KEYS))
 
 
 class SB3VecEnv(VecEnv):
@@ -85,10 +86,12 @@ class SB3VecEnv(VecEnv):
         r = venv._advance(self._actions)
         obs, rewards = r.obs, r.rewards
         dones = r.terminated | r.truncated
-        # One list per entry (_FLOAT_KEYS, _FLAG_KEYS, then the violations), one item per arm. The
-        # dicts are literals: dict(zip(keys, values)) per arm cost twice as much (15 us at 8).
-        cost, speed, force, dist = r.fl[_FLOAT_ROWS].tolist()
-        success, unstable = r.flags[_FLAG_ROWS].tolist()
+        # One list per entry (_FLOAT_KEYS, _FLAG_KEYS, then the violations), one item per arm:
+        # whole blocks to lists, then rows picked (numpy's fancy index first cost 2.4 us more at
+        # 8 arms). The dicts are literals: dict(zip(keys, values)) per arm cost twice as much.
+        fl, flags = r.fl.tolist(), r.flags.tolist()
+        cost, speed, force, dist = _FLOAT_ROWS(fl)
+        success, unstable = _FLAG_ROWS(flags)
         infos = [
             {"cost": c, "ee_speed_max": s, "force_max": f, "distance": d, "is_success": ok,
              "sim_unstable": u, "violations": {"speed": vs, "force": vf, "joint_limit": vl,

@@ -17,6 +17,8 @@ breakpoints on both; 123 -> 63 ns per tick for VB-PSMC in task space).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from llvmlite import ir
 from numba import carray, njit, types
@@ -28,11 +30,11 @@ from vbpsmc_gym.servos.kernels import tick
 # fcfg: float configuration: [speed threshold, power, force bounds (n), joint lows (nj),
 # joint highs (nj), ctrl lows (nj), ctrl highs (nj), command lows (n), command half-ranges (n)].
 SPEED_THR, POWER, FORCE_BOUND = 0, 1, 2
-# stats: per env step. RATE, DX, DY are the inputs of the rewards: the squared change of the
-# action and the end effector's offset from the goal (the env takes math.hypot of it).
+# stats: per env step. RATE and DIST are the inputs of the rewards: the squared change of the
+# action and the end effector's distance from the goal (hypot of its offset DX, DY).
 SPEED_MAX, FORCE_MAX, FORCE_RATIO_MAX, N_SPEED, N_FORCE, N_LIMIT = range(6)
-N_CONTACT, CONTACT_MAX, UNSTABLE, N_DONE, INVALID, RATE, DX, DY = range(6, 14)
-N_STATS = 14
+N_CONTACT, CONTACT_MAX, UNSTABLE, N_DONE, INVALID, RATE, DX, DY, DIST = range(6, 15)
+N_STATS = 15
 # info["violations"]: its keys and the stats columns they count (the step's cost is 1 if any).
 VIOLATIONS = {"speed": N_SPEED, "force": N_FORCE, "joint_limit": N_LIMIT,
               "contact": N_CONTACT, "invalid_action": INVALID}  # fmt: skip
@@ -337,6 +339,66 @@ def run_substeps(  # pragma: no cover - compiled
            obs_high, jacp, obs, stats, counts)  # fmt: skip
 
 
+_T27 = 134217729.0  # 2**27 + 1: Veltkamp's constant, splits a double into two 26-bit halves
+
+
+@njit(cache=True)
+def hypot(x: float, y: float) -> float:  # pragma: no cover - compiled
+    """``math.hypot(x, y)`` of CPython 3.10/3.11, operation for operation (bit-identical).
+
+    Its ``vector_norm`` for two coordinates: scaling by a power of two, Veltkamp-Dekker
+    squaring, compensated summation and a differential correction of the square root (see
+    CPython's ``Modules/mathmodule.c``). numba's and numpy's ``hypot`` differ from it in the
+    last bit for 0.6% of inputs. It equalled ``math.hypot`` of Python 3.11 on 24 million inputs
+    (subnormals, infinities and NaNs included; the tests check 400,000). Every env, single or
+    batched, takes its distance from here, so they agree with each other on any Python
+    (CPython 3.12 squares with ``fma`` instead, which can differ in the last bit).
+    """
+    a, b = abs(x), abs(y)
+    if math.isinf(a) or math.isinf(b):
+        return math.inf
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    mx = max(a, b)
+    if mx == 0.0:
+        return mx
+    max_e = math.frexp(mx)[1]
+    csum, frac = 1.0, 0.0
+    if max_e < -1023:  # 2**-max_e would overflow: divide by the largest instead
+        for v in (a, b):
+            v /= mx
+            v = v * v
+            old = csum
+            csum += v
+            frac += (old - csum) + v
+        return mx * math.sqrt(csum - 1.0 + frac)
+    scale = math.ldexp(1.0, -max_e)
+    for v in (a, b):
+        v *= scale  # lossless
+        t = v * _T27
+        hi = t - (t - v)
+        lo = v - hi
+        v = hi * hi  # the square as hi*hi + 2*hi*lo + lo*lo, each term exact
+        old = csum
+        csum += v
+        frac += (old - csum) + v
+        v = 2.0 * hi * lo
+        old = csum
+        csum += v
+        frac += (old - csum) + v
+        frac += lo * lo
+    h = math.sqrt(csum - 1.0 + frac)
+    t = h * _T27  # subtract h*h, split the same way, for the correction
+    hi = t - (t - h)
+    lo = h - hi
+    for v in (-hi * hi, -2.0 * hi * lo, -lo * lo):
+        old = csum
+        csum += v
+        frac += (old - csum) + v
+    v = csum - 1.0 + frac
+    return (h + v / (2.0 * h)) / scale
+
+
 @njit(cache=True, inline="always")
 def finish(  # pragma: no cover - compiled
     st, prm, proxy, xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low, obs_high, jacp,
@@ -346,14 +408,16 @@ def finish(  # pragma: no cover - compiled
 
     Writes ``p_s(k) = p(k) + ∇a(k)/T`` (eq. 14e) into ``proxy``, the observation of the new
     state into ``obs``, the end effector's offset from the goal into ``stats[DX]``,
-    ``stats[DY]``, and the violation counts as integers into ``counts`` (the env's
-    ``info["violations"]``: Python's ``int()`` of five floats cost more than reading them).
+    ``stats[DY]`` and its length (:func:`hypot`) into ``stats[DIST]``, and the violation counts
+    as integers into ``counts`` (the env's ``info["violations"]``: Python's ``int()`` of five
+    floats cost more than reading them).
     """
     for j in range(proxy.shape[0]):
         proxy[j] = st[2, j] + st[1, j] / prm[3, j]
     observe(xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low, obs_high, jacp, obs)
     stats[DX] = obs[0] - goal[0]  # obs[0:2]: the end-effector position
     stats[DY] = obs[1] - goal[1]
+    stats[DIST] = hypot(stats[DX], stats[DY])
     for j, k in enumerate(VIOLATION_COLUMNS):
         counts[j] = np.int64(stats[k])
 

@@ -753,11 +753,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             self._run_substeps_python()
         obs = self._obs
-        (speed_max, force_max, ratio_max, _, _, _, _, contact_max, unstable, n_done, _, rate, dx,
-         dy) = self._stats.tolist()  # fmt: skip
+        (speed_max, force_max, ratio_max, _, _, _, _, contact_max, unstable, n_done, _, rate, _, _,
+         dist) = self._stats.tolist()  # fmt: skip
         n_speed, n_force, n_limit, n_contact, n_invalid = self._counts.tolist()  # ints
         unstable, invalid = bool(unstable), bool(n_invalid)
-        dist = math.hypot(dx, dy)  # (dx, dy): end effector - goal
         reward_dist = -self.dist_weight * dist
         reward_rate = -self.action_rate_weight * rate  # rate: |Δaction|², 0 if invalid
         reward = reward_dist + reward_rate

@@ -20,7 +20,6 @@ other wrappers around the single envs, or more cores than one process uses well.
 
 from __future__ import annotations
 
-import math
 import operator
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -107,30 +106,37 @@ _CONTACT_ROW = FLOAT_INFO.index("contact_force_max")
 
 @njit(cache=True)
 def _finish(  # pragma: no cover - compiled
-    stepping, stats, counts, dist, dist_weight, rate_weight, elapsed, max_steps, goal_tol, obs,
-    pairs,
+    stepping, stats, counts, dist_weight, rate_weight, elapsed, max_steps, goal_tol, obs, pairs,
+    rewards, terminated, truncated, fl, ints, flags, vec,
 ):  # fmt: skip
     """Rewards, terminations and the batched ``info`` of a step: the single env's arithmetic.
 
     ``stats`` holds every arm's step statistics (``_kernels``' columns), ``counts`` its
-    violation counts (``_kernels.VIOLATIONS``' order). Returns ``rewards``,
-    ``terminated``, ``truncated`` and the info's entries as blocks with a row per entry: ``fl``
+    violation counts (``_kernels.VIOLATIONS``' order). Fills ``rewards``, ``terminated``,
+    ``truncated`` and the info's entries, blocks with a row per entry: ``fl``
     (:data:`FLOAT_INFO`), ``ints`` (the violation counts, ``_kernels.VIOLATIONS``), ``flags``
     (:data:`FLAG_INFO`) and ``vec`` (end-effector position, command, proxy and goal, each
     ``(n, 2)``). Arms not stepping (reset instead) get zeros everywhere, as in
-    ``SyncVectorEnv``; ``elapsed`` advances for the others.
+    ``SyncVectorEnv``; ``elapsed`` advances for the others. The caller allocates the outputs
+    (fresh every step: the infos hand out their rows); numba returning seven arrays cost
+    2.5 µs a call, most of it boxing them.
     """
     n = stepping.shape[0]
-    rewards = np.zeros(n)
-    terminated, truncated = np.zeros(n, np.bool_), np.zeros(n, np.bool_)
-    fl = np.zeros((len(FLOAT_INFO), n))
-    ints = np.zeros((len(kern.VIOLATION_COLUMNS), n), np.int64)
-    flags = np.zeros((len(FLAG_INFO), n), np.bool_)
-    vec = np.zeros((4, n, 2))
     for e in range(n):
+        rewards[e] = 0.0
+        terminated[e] = truncated[e] = False
+        for j in range(fl.shape[0]):
+            fl[j, e] = 0.0
+        for j in range(ints.shape[0]):
+            ints[j, e] = 0
+        for j in range(flags.shape[0]):
+            flags[j, e] = False
+        for r in range(4):
+            vec[r, e, 0] = vec[r, e, 1] = 0.0
         if not stepping[e]:
             continue
-        reward_dist = -dist_weight * dist[e]
+        dist = stats[e, kern.DIST]
+        reward_dist = -dist_weight * dist
         reward_rate = -rate_weight * stats[e, kern.RATE]  # |Δaction|², 0 if invalid
         rewards[e] = reward_dist + reward_rate
         terminated[e] = stats[e, kern.UNSTABLE] > 0
@@ -144,18 +150,41 @@ def _finish(  # pragma: no cover - compiled
         fl[1, e] = stats[e, kern.FORCE_MAX]
         fl[2, e] = stats[e, kern.FORCE_RATIO_MAX]
         fl[3, e] = stats[e, kern.CONTACT_MAX]
-        fl[4, e] = dist[e]
+        fl[4, e] = dist
         fl[5, e] = reward_dist
         fl[6, e] = reward_rate
         fl[7, e] = 1.0 if violated else 0.0
         flags[0, e] = ints[_INVALID_ROW, e] > 0  # FLAG_INFO's order
         flags[1, e] = terminated[e]
-        flags[2, e] = dist[e] < goal_tol
+        flags[2, e] = dist < goal_tol
         for j in range(2):
             vec[0, e, j] = obs[e, j]  # obs[0:2] is the end-effector position
             for r in range(3):
                 vec[1 + r, e, j] = pairs[r, e, j]
-    return rewards, terminated, truncated, fl, ints, flags, vec
+
+
+# The whole compiled part of a vector step, one call: every arm's physics and servo, then the
+# rewards and info blocks. Two entry points, as the two loops over the arms.
+@njit(cache=True)
+def step_parallel(  # pragma: no cover - compiled
+    active, table, threads, stats, counts, dist_weight, rate_weight, elapsed, max_steps,
+    goal_tol, obs, pairs, rewards, terminated, truncated, fl, ints, flags, vec,
+):  # fmt: skip
+    """:func:`run_batch_parallel`, then :func:`_finish` (its arguments after ``threads``)."""
+    run_batch_parallel(active, table, threads)
+    _finish(active, stats, counts, dist_weight, rate_weight, elapsed, max_steps, goal_tol, obs,
+            pairs, rewards, terminated, truncated, fl, ints, flags, vec)  # fmt: skip
+
+
+@njit(cache=True)
+def step_serial(  # pragma: no cover - compiled
+    active, table, threads, stats, counts, dist_weight, rate_weight, elapsed, max_steps,
+    goal_tol, obs, pairs, rewards, terminated, truncated, fl, ints, flags, vec,
+):  # fmt: skip
+    """:func:`run_batch_serial`, then :func:`_finish` (its arguments after ``threads``)."""
+    run_batch_serial(active, table, threads)
+    _finish(active, stats, counts, dist_weight, rate_weight, elapsed, max_steps, goal_tol, obs,
+            pairs, rewards, terminated, truncated, fl, ints, flags, vec)  # fmt: skip
 
 
 class _Advance(NamedTuple):
@@ -282,7 +311,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         # Up to one loop over the arms per thread of numba's pool (numba.set_num_threads may
         # lower the threads at run time: a thread then runs several loops, the first takes all).
         self._threads = min(n, numba.config.NUMBA_NUM_THREADS)
-        self._run = run_batch_parallel if self._threads > 1 else run_batch_serial
+        self._run = step_parallel if self._threads > 1 else step_serial
 
     def __getstate__(self) -> dict[str, Any]:
         """Not picklable: the arms' arrays are rows of the vector env's (copies would split)."""
@@ -327,7 +356,9 @@ class VBPSMCArmVectorEnv(VectorEnv):
 
     def _advance(self, actions: np.ndarray) -> _Advance:
         """Reset the arms due for a NEXT_STEP autoreset, step the others; no ``info`` yet."""
-        actions = np.asarray(actions, dtype=np.float64)
+        actions = np.asarray(actions)
+        if actions.dtype.kind not in "fiub":  # as the single env: other kinds through float64
+            actions = np.asarray(actions, dtype=np.float64)
         if actions.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
         stepping = ~self._autoreset
@@ -340,31 +371,34 @@ class VBPSMCArmVectorEnv(VectorEnv):
         if any(map(_NEEDS_RESET, envs)):  # an env that diverged and was not reset
             raise RuntimeError("call reset() before step()")
 
-        # The compiled step clips, maps and checks every arm's action, as the single env's.
+        # The compiled step clips, maps and checks every arm's action, as the single env's
+        # (float32 and integer actions become float64 here, exactly).
         self._act_in[:] = actions
         events = self._events
         if events[0]:
             for i in np.flatnonzero(stepping):
-                action = actions[i]
+                action = self._act_in[i].copy()
                 for event in events[i]:
                     action = event.before_step(action)
                 self._act_in[i] = action
         e0 = envs[0]
-        for i, env in enumerate(envs):
-            if env._sensor_noise > 0 and stepping[i]:
+        for env, s in zip(envs, stepping.tolist(), strict=True):
+            if s and env._sensor_noise > 0:
                 env._draw_noise()  # into its row of self._noise
             env._bind_if_stale()
         t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
-        self._run(stepping, self._table, self._threads)
-
-        # math.hypot of the end effector's offsets from the goals, as the single env (numpy's
-        # hypot may differ in the last bit).
-        dist = np.array(list(map(math.hypot, *self._stats[:, kern.DX : kern.DY + 1].T.tolist())))
-        # Rewards and info entries of the arms that stepped; for those reset instead every
-        # entry is 0 (and masked out of the info, as in SyncVectorEnv).
-        rewards, terminated, truncated, fl, ints, flags, vec = _finish(
-            stepping, self._stats, self._counts, dist, e0.dist_weight, e0.action_rate_weight,
-            self._elapsed, self.max_episode_steps, e0.goal_tolerance, self._obs, self._pairs,
+        # Every arm's physics and servo, its rewards and info entries: one compiled call. For the
+        # arms reset instead every entry is 0 (and masked out of the info, as in SyncVectorEnv).
+        n = self.num_envs
+        rewards, terminated, truncated = np.empty(n), np.empty(n, np.bool_), np.empty(n, np.bool_)
+        fl = np.empty((len(FLOAT_INFO), n))
+        ints = np.empty((kern.N_COUNTS, n), np.int64)
+        flags = np.empty((len(FLAG_INFO), n), np.bool_)
+        vec = np.empty((4, n, 2))
+        self._run(
+            stepping, self._table, self._threads, self._stats, self._counts, e0.dist_weight,
+            e0.action_rate_weight, self._elapsed, self.max_episode_steps, e0.goal_tolerance,
+            self._obs, self._pairs, rewards, terminated, truncated, fl, ints, flags, vec,
         )  # fmt: skip
         if np.count_nonzero(terminated):  # diverged: the arm must be reset
             for i in np.flatnonzero(terminated):
