@@ -4,9 +4,9 @@
 :class:`VBPSMCArmVectorEnv`. It holds N :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv` (their
 models, data, servos and random generators) but steps all of them in one numba call that runs
 each arm's compiled step (``_kernels.run_row`` on the arm's row of a table of context rows) on
-numba's threads (each its block of arms, then helping with the others'), computes rewards and
-terminations in a second compiled call, and builds the batched ``info`` with numpy instead of
-N Python dicts. Per env it behaves exactly as the single env under Gymnasium's
+numba's threads (each its block of arms, then helping with the others') and then, in the same
+call, computes rewards, terminations and the batched ``info``'s entries as numpy blocks instead
+of N Python dicts. Per env it behaves exactly as the single env under Gymnasium's
 ``SyncVectorEnv``: same observations, rewards, infos and autoreset (``NEXT_STEP``), bit for
 bit.
 
