@@ -205,6 +205,7 @@ class _Advance(NamedTuple):
 
 
 _NEEDS_RESET = operator.attrgetter("_needs_reset")
+_SENSOR_NOISE = operator.attrgetter("_sensor_noise")
 
 
 def _events_of(env: gym.Env) -> list[Any]:
@@ -311,6 +312,8 @@ class VBPSMCArmVectorEnv(VectorEnv):
         # Up to one loop over the arms per thread of numba's pool (numba.set_num_threads may
         # lower the threads at run time: a thread then runs several loops, the first takes all).
         self._threads = min(n, numba.config.NUMBA_NUM_THREADS)
+        # Each arm re-binds its context row if its servo, arrays or data were replaced.
+        self._bind_checks = [env._bind_if_stale for env in self.envs]
         self._run = step_parallel if self._threads > 1 else step_serial
 
     def __getstate__(self) -> dict[str, Any]:
@@ -382,10 +385,12 @@ class VBPSMCArmVectorEnv(VectorEnv):
                     action = event.before_step(action)
                 self._act_in[i] = action
         e0 = envs[0]
-        for env, s in zip(envs, stepping.tolist(), strict=True):
-            if s and env._sensor_noise > 0:
-                env._draw_noise()  # into its row of self._noise
-            env._bind_if_stale()
+        if any(map(_SENSOR_NOISE, envs)):  # the encoders' noise of this step (0: none)
+            for env, s in zip(envs, stepping.tolist(), strict=True):
+                if s and env._sensor_noise > 0:
+                    env._draw_noise()  # into its row of self._noise
+        for bind_if_stale in self._bind_checks:
+            bind_if_stale()
         t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
         # Every arm's physics and servo, its rewards and info entries: one compiled call. For the
         # arms reset instead every entry is 0 (and masked out of the info, as in SyncVectorEnv).
@@ -403,8 +408,9 @@ class VBPSMCArmVectorEnv(VectorEnv):
         if np.count_nonzero(terminated):  # diverged: the arm must be reset
             for i in np.flatnonzero(terminated):
                 envs[i]._needs_reset = True
-        faults = {event.name: np.zeros(self.num_envs, np.bool_) for event in events[0]}
+        faults: dict[str, np.ndarray] = {}
         if events[0]:
+            faults = {event.name: np.zeros(self.num_envs, np.bool_) for event in events[0]}
             contact = fl[_CONTACT_ROW].tolist()
             for i in np.flatnonzero(stepping):
                 arm = {"contact_force_max": contact[i]}  # what after_step reads of the info
