@@ -41,6 +41,36 @@ def test_vector_env_equals_sync_vector_env(kwargs: dict) -> None:
     sync.close()
 
 
+def test_step_outputs_are_not_overwritten_by_the_next_step() -> None:
+    """Every step hands out fresh arrays: what a step returned (rewards, flags, the info's
+    rows) stays as it was after the following steps, as with SyncVectorEnv."""
+    import copy
+
+    envs = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    envs.reset(seed=5)
+    rng = np.random.default_rng(2)
+    kept = [envs.step(rng.uniform(-1, 1, (3, 2))) for _ in range(3)]
+    frozen = copy.deepcopy(kept)
+    for _ in range(3):
+        envs.step(rng.uniform(-1, 1, (3, 2)))
+    for out, before in zip(kept, frozen, strict=True):
+        assert_same(out, before)
+    envs.close()
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.int64, np.bool_, object])
+def test_actions_of_other_dtypes_step_as_their_float64_values(dtype: type) -> None:
+    """float32, integer, bool and object actions give what the same actions as float64 give."""
+    values = np.array([[1, 0], [0, 1], [-1, 1]]) if dtype is not np.bool_ else np.eye(3, 2)
+    outs = []
+    for actions in (values.astype(dtype), values.astype(np.float64)):
+        envs = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="vector_entry_point")
+        envs.reset(seed=9)
+        outs.append([envs.step(actions) for _ in range(3)])
+        envs.close()
+    assert_same(outs[0], outs[1])
+
+
 def test_metadata_spaces_and_errors() -> None:
     envs = gym.make_vec("VBPSMCArm-v0", num_envs=4)
     assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP

@@ -375,7 +375,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
             raise RuntimeError("call reset() before step()")
 
         # The compiled step clips, maps and checks every arm's action, as the single env's
-        # (float32 and integer actions become float64 here, exactly).
+        # (other dtypes become float64 here, as np.asarray(actions, np.float64) converts them).
         self._act_in[:] = actions
         events = self._events
         if events[0]:
