@@ -272,15 +272,11 @@ def test_parallel_kernel_steps_every_arm_once_as_the_serial_one() -> None:
     """
     import numba
 
-    from vbpsmc_gym.envs import vector
-
     n = 9
     kwargs = {"num_envs": n, "vectorization_mode": "vector_entry_point", "faults": "hard"}
     envs = [gym.make_vec("VBPSMCArm-v0", **kwargs) for _ in range(3)]
-    assert all(e.unwrapped._run is vector.step_parallel for e in envs) or (
-        numba.config.NUMBA_NUM_THREADS == 1
-    )
-    envs[1].unwrapped._run = vector.step_serial
+    assert all(e.unwrapped._threads > 1 for e in envs) or numba.config.NUMBA_NUM_THREADS == 1
+    envs[1].unwrapped._threads = 1  # the serial loop
     outs = [e.reset(seed=21) for e in envs]
     assert_same(outs[0], outs[1])
     rng = np.random.default_rng(8)

@@ -164,25 +164,20 @@ def _finish(  # pragma: no cover - compiled
 
 
 # The whole compiled part of a vector step, one call: every arm's physics and servo, then the
-# rewards and info blocks. Two entry points, as the two loops over the arms.
+# rewards and info blocks.
 @njit(cache=True)
-def step_parallel(  # pragma: no cover - compiled
+def step_batch(  # pragma: no cover - compiled
     active, table, threads, stats, counts, dist_weight, rate_weight, elapsed, max_steps,
     goal_tol, obs, pairs, rewards, terminated, truncated, fl, ints, flags, vec,
 ):  # fmt: skip
-    """:func:`run_batch_parallel`, then :func:`_finish` (its arguments after ``threads``)."""
-    run_batch_parallel(active, table, threads)
-    _finish(active, stats, counts, dist_weight, rate_weight, elapsed, max_steps, goal_tol, obs,
-            pairs, rewards, terminated, truncated, fl, ints, flags, vec)  # fmt: skip
+    """One vector step: the arms, then :func:`_finish` (its arguments after ``threads``).
 
-
-@njit(cache=True)
-def step_serial(  # pragma: no cover - compiled
-    active, table, threads, stats, counts, dist_weight, rate_weight, elapsed, max_steps,
-    goal_tol, obs, pairs, rewards, terminated, truncated, fl, ints, flags, vec,
-):  # fmt: skip
-    """:func:`run_batch_serial`, then :func:`_finish` (its arguments after ``threads``)."""
-    run_batch_serial(active, table, threads)
+    :func:`run_batch_parallel` for ``threads`` > 1, else :func:`run_batch_serial`.
+    """
+    if threads > 1:
+        run_batch_parallel(active, table, threads)
+    else:
+        run_batch_serial(active, table, threads)
     _finish(active, stats, counts, dist_weight, rate_weight, elapsed, max_steps, goal_tol, obs,
             pairs, rewards, terminated, truncated, fl, ints, flags, vec)  # fmt: skip
 
@@ -310,11 +305,11 @@ class VBPSMCArmVectorEnv(VectorEnv):
             env._act_in, env._noise, env._ctx = self._act_in[i], self._noise[i], self._table[i]
             env._bind()
         # Up to one loop over the arms per thread of numba's pool (numba.set_num_threads may
-        # lower the threads at run time: a thread then runs several loops, the first takes all).
+        # lower the threads at run time: a thread then runs several loops, the first takes all);
+        # 1: the serial loop.
         self._threads = min(n, numba.config.NUMBA_NUM_THREADS)
         # Each arm re-binds its context row if its servo, arrays or data were replaced.
         self._bind_checks = [env._bind_if_stale for env in self.envs]
-        self._run = step_parallel if self._threads > 1 else step_serial
 
     def __getstate__(self) -> dict[str, Any]:
         """Not picklable: the arms' arrays are rows of the vector env's (copies would split)."""
@@ -400,7 +395,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         ints = np.empty((kern.N_COUNTS, n), np.int64)
         flags = np.empty((len(FLAG_INFO), n), np.bool_)
         vec = np.empty((4, n, 2))
-        self._run(
+        step_batch(
             stepping, self._table, self._threads, self._stats, self._counts, e0.dist_weight,
             e0.action_rate_weight, self._elapsed, self.max_episode_steps, e0.goal_tolerance,
             self._obs, self._pairs, rewards, terminated, truncated, fl, ints, flags, vec,
