@@ -88,8 +88,8 @@ def run_batch_parallel(active, table, threads):  # pragma: no cover - compiled
 # One loop over the arms without threads, for a single arm or a one-thread pool (waking the
 # thread pool would cost more than it saves, and nothing needs claiming).
 @njit(cache=True)
-def run_batch_serial(active, table, threads):  # pragma: no cover - compiled
-    """Step every active env, one after the other (``threads`` is ignored)."""
+def run_batch_serial(active, table):  # pragma: no cover - compiled
+    """Step every active env, one after the other."""
     for e in range(table.shape[0]):
         if active[e]:
             kern.run_row(table[e])
@@ -177,7 +177,7 @@ def step_batch(  # pragma: no cover - compiled
     if threads > 1:
         run_batch_parallel(active, table, threads)
     else:
-        run_batch_serial(active, table, threads)
+        run_batch_serial(active, table)
     _finish(active, stats, counts, dist_weight, rate_weight, elapsed, max_steps, goal_tol, obs,
             pairs, rewards, terminated, truncated, fl, ints, flags, vec)  # fmt: skip
 
