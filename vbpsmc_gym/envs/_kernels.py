@@ -342,6 +342,13 @@ def run_substeps(  # pragma: no cover - compiled
 _T27 = 134217729.0  # 2**27 + 1: Veltkamp's constant, splits a double into two 26-bit halves
 
 
+@njit(cache=True, inline="always")
+def _add(csum: float, frac: float, v: float) -> tuple[float, float]:  # pragma: no cover
+    """``csum + v``, with the rounding error of the sum carried into ``frac`` (Neumaier)."""
+    total = csum + v
+    return total, frac + ((csum - total) + v)
+
+
 @njit(cache=True)
 def hypot(x: float, y: float) -> float:  # pragma: no cover - compiled
     """``math.hypot(x, y)`` of CPython 3.10/3.11, operation for operation (bit-identical).
@@ -367,10 +374,7 @@ def hypot(x: float, y: float) -> float:  # pragma: no cover - compiled
     if max_e < -1023:  # 2**-max_e would overflow: divide by the largest instead
         for v in (a, b):
             v /= mx
-            v = v * v
-            old = csum
-            csum += v
-            frac += (old - csum) + v
+            csum, frac = _add(csum, frac, v * v)
         return mx * math.sqrt(csum - 1.0 + frac)
     scale = math.ldexp(1.0, -max_e)
     for v in (a, b):
@@ -378,23 +382,16 @@ def hypot(x: float, y: float) -> float:  # pragma: no cover - compiled
         t = v * _T27
         hi = t - (t - v)
         lo = v - hi
-        v = hi * hi  # the square as hi*hi + 2*hi*lo + lo*lo, each term exact
-        old = csum
-        csum += v
-        frac += (old - csum) + v
-        v = 2.0 * hi * lo
-        old = csum
-        csum += v
-        frac += (old - csum) + v
+        # The square as hi*hi + 2*hi*lo + lo*lo, each term exact (lo*lo too small to round csum).
+        csum, frac = _add(csum, frac, hi * hi)
+        csum, frac = _add(csum, frac, 2.0 * hi * lo)
         frac += lo * lo
     h = math.sqrt(csum - 1.0 + frac)
     t = h * _T27  # subtract h*h, split the same way, for the correction
     hi = t - (t - h)
     lo = h - hi
     for v in (-hi * hi, -2.0 * hi * lo, -lo * lo):
-        old = csum
-        csum += v
-        frac += (old - csum) + v
+        csum, frac = _add(csum, frac, v)
     v = csum - 1.0 + frac
     return (h + v / (2.0 * h)) / scale
 
