@@ -317,6 +317,96 @@ def test_parked_collisions_switch_with_the_obstacle(tmp_path) -> None:
     assert env.model.opt.disableflags == contact
 
 
+def _moved_by_hand(env: gym.Env, steps: int = 150) -> tuple[list, int]:
+    """Steps toward a goal behind the wall, the wall written into ``data.mocap_pos`` directly
+    (no ``place_obstacle``, no ``mj_forward``) at step 10 and parked the same way at 120."""
+    base = env.unwrapped
+    out, contacts = [env.reset(seed=3)], 0
+    wall = np.array([0.0, 0.45, base.data.site_xpos[base._site_id, 2]])
+    for k in range(steps):
+        if k in (10, 120):
+            base.data.mocap_pos[base._obstacle_mocap] = wall if k == 10 else base._obstacle_home
+        step = env.step(np.clip(base.action_for(np.array([0.0, 0.6])), -1, 1))
+        out.append((*step, base.data.qpos.copy(), base.data.qvel.copy()))
+        contacts += step[4]["violations"]["contact"]
+    return out, contacts
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_an_obstacle_written_into_mocap_pos_collides_with_skipping_on(fused: bool) -> None:
+    """Every step switches the detection from where the obstacle is: the same steps as
+    without skipping, contacts included, in the compiled and in the Python loop."""
+    import mujoco
+
+    contact = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    skipping = gym.make("VBPSMCArm-v0", skip_parked_collisions=True)
+    skipping.unwrapped._fused = fused
+    # Another of the model's flags, set after construction, is left alone.
+    gravity = int(mujoco.mjtDisableBit.mjDSBL_GRAVITY)
+    full = gym.make("VBPSMCArm-v0")
+    for env in (skipping, full):
+        env.unwrapped.model.opt.disableflags |= gravity
+    (skipped, n_skipped), (ref, n_ref) = _moved_by_hand(skipping), _moved_by_hand(full)
+    assert n_ref > 0  # the wall was hit
+    assert_same(skipped, ref)
+    assert n_skipped == n_ref
+    model = skipping.unwrapped.model
+    assert model.opt.disableflags == contact | gravity  # parked again at the end
+    assert not skipping.unwrapped.obstacle_placed
+
+
+def test_an_obstacle_written_into_mocap_pos_collides_in_the_vector_env() -> None:
+    from vbpsmc_gym.envs.vector import VBPSMCArmVectorEnv
+
+    venv = VBPSMCArmVectorEnv(2, skip_parked_collisions=True)
+    venv.reset(seed=3)
+    arm = venv.envs[1]
+    wall = np.array([0.0, 0.45, arm.data.site_xpos[arm._site_id, 2]])
+    single = [gym.make("VBPSMCArm-v0") for _ in range(2)]
+    for i, env in enumerate(single):
+        env.reset(seed=3 + i)
+    hits = 0
+    for k in range(60):
+        if k == 10:
+            for env in (arm, single[1].unwrapped):
+                env.data.mocap_pos[env._obstacle_mocap] = wall
+        actions = np.array([np.clip(e.unwrapped.action_for(np.array([0.0, 0.6])), -1, 1)
+                            for e in single])  # fmt: skip
+        _, rewards, *_, info = venv.step(actions)
+        steps = [env.step(a) for env, a in zip(single, actions, strict=True)]
+        assert rewards.tolist() == [s[1] for s in steps]
+        assert info["violations"]["contact"].tolist() == [
+            s[4]["violations"]["contact"] for s in steps
+        ]
+        hits += steps[1][4]["violations"]["contact"]
+    for env, ref in zip(venv.envs, single, strict=True):
+        np.testing.assert_array_equal(env.data.qpos, ref.unwrapped.data.qpos)
+        np.testing.assert_array_equal(env.data.qvel, ref.unwrapped.data.qvel)
+    assert hits > 0  # the wall was hit
+
+
+def test_the_collision_flag_is_found_in_the_model_struct() -> None:
+    import ctypes
+
+    import mujoco
+
+    envs = [gym.make("VBPSMCArm-v0").unwrapped for _ in range(2)]
+    addresses = [_mjcall.disableflags_address(env.model) for env in envs]
+    assert addresses[0] != addresses[1]
+    for env, address in zip(envs, addresses, strict=True):
+        field = ctypes.c_int32.from_address(address)
+        assert field.value == env.model.opt.disableflags == 0  # found, and restored
+        field.value = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        assert env.model.opt.disableflags == int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        field.value = 0
+    envs[0].reset(seed=0)
+    assert envs[0]._ctx[vbpsmc_gym.envs._kernels.C_FLAGS] == 0  # not switched: skipping off
+    skipping = gym.make("VBPSMCArm-v0", skip_parked_collisions=True).unwrapped
+    skipping.reset(seed=0)
+    flags = skipping._ctx[vbpsmc_gym.envs._kernels.C_FLAGS]
+    assert flags == _mjcall.disableflags_address(skipping.model) != 0
+
+
 def test_skipping_parked_collisions_needs_a_model_where_only_the_obstacle_collides(
     tmp_path,
 ) -> None:

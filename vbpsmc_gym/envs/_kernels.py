@@ -48,8 +48,13 @@ N_COUNTS = len(VIOLATIONS)
  C_WARN0, C_PRM, C_ST, C_OUT, C_CMD, C_P, C_XPOS, C_XANCHOR, C_XAXIS, C_QPOS, C_QVEL, C_CTRL,
  C_IDX, C_FCFG, C_STATS, C_JACP, C_REC, C_NOISE, C_SENSOR, C_WARN, C_WIDS, C_GOAL, C_ACTION,
  C_ACT_IN, C_OBS_LOW, C_OBS_HIGH, C_OBS, C_PROXY, C_COUNTS, C_N, C_NSITE, C_NJNT, C_NQ, C_NV,
- C_NU, C_NIDX, C_NFCFG, C_NREC, C_NCOL, C_NSENS, C_NWARN, C_NWIDS, C_NOBS) = range(54)  # fmt: skip
-N_CTX = 54
+ C_NU, C_NIDX, C_NFCFG, C_NREC, C_NCOL, C_NSENS, C_NWARN, C_NWIDS, C_NOBS, C_FLAGS, C_CBIT,
+ C_COWN, C_MOCAP, C_HOME) = range(59)  # fmt: skip
+N_CTX = 59
+# C_FLAGS: address of the model's opt.disableflags (int32) if the step switches collision
+# detection with the obstacle (skip_parked_collisions), else 0; C_CBIT: MuJoCo's mjDSBL_CONTACT;
+# C_COWN: the model's own value of that bit; C_MOCAP, C_HOME: the obstacle's mocap_pos and its
+# parked position (3 doubles each).
 # C_IDX, C_WIDS and C_COUNTS (the violation counts, VIOLATIONS' order) hold int64 arrays;
 # C_WARN MuJoCo's int32 warning counters, a strided view (every other int32 of mjData.warning).
 # rec columns: ee_pos (2), ee_vel (2), command (n), proxy (n), force (n), torque (nj), contact
@@ -259,6 +264,19 @@ def after_step2(sensordata, sensor_adr, stats, rec, row):  # pragma: no cover - 
 
 
 @njit(cache=True, inline="always")
+def switch_collisions(flags, bit, own, mocap, home):  # pragma: no cover - compiled
+    """Collision detection off (``bit`` set in ``flags[0]``) while the obstacle is parked.
+
+    Parked means at ``home``, where nothing can reach it; elsewhere the bit is the model's own
+    (``own``). Decided from the obstacle's ``mocap_pos`` at every step, so a position written
+    into ``data.mocap_pos`` directly counts as well as one from ``place_obstacle``. The
+    contacts of the step's first tick come from the last ``mj_step1``, as without the switch.
+    """
+    parked = mocap[0] == home[0] and mocap[1] == home[1] and mocap[2] == home[2]
+    flags[0] = (flags[0] & ~bit) | (bit if parked else own)
+
+
+@njit(cache=True, inline="always")
 def diverged(warning_number, warning_ids, baseline):  # pragma: no cover - compiled
     """Whether MuJoCo's divergence warnings rose above ``baseline`` (it then reset mjData)."""
     total = 0
@@ -291,6 +309,7 @@ _i32_ptr = _pointer_cast(types.int32, ir.IntType(32))
 def run_row(c):  # pragma: no cover - compiled
     """:func:`run_substeps` on the arrays and scalars of the context row ``c`` (``C_*``)."""
     n, nj = c[C_N], (c[C_NIDX] - 1) // 4
+    n_flags = 1 if c[C_FLAGS] else 0  # no switch: an empty array (at address 0)
     run_substeps(
         c[C_FN1], c[C_FN2], c[C_M], c[C_D], c[C_NSUB], c[C_LAW], c[C_AXIS] != 0,
         c[C_JOINT] != 0, carray(_f64_ptr(c[C_PRM]), (7, n)), carray(_f64_ptr(c[C_ST]), (4, n)),
@@ -311,6 +330,8 @@ def run_row(c):  # pragma: no cover - compiled
         carray(_f64_ptr(c[C_OBS_HIGH]), c[C_NOBS]),
         carray(_f64_ptr(c[C_OBS]), c[C_NOBS]), carray(_f64_ptr(c[C_PROXY]), n),
         carray(_i64_ptr(c[C_COUNTS]), N_COUNTS),
+        carray(_i32_ptr(c[C_FLAGS]), n_flags), np.int32(c[C_CBIT]),
+        np.int32(c[C_COWN]), carray(_f64_ptr(c[C_MOCAP]), 3), carray(_f64_ptr(c[C_HOME]), 3),
     )  # fmt: skip
 
 
@@ -319,15 +340,19 @@ def run_substeps(  # pragma: no cover - compiled
     fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
     xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
     sensordata, sensor_adr, warning_number, warning_ids, warnings0, goal, action, a_in, obs_low,
-    obs_high, obs, proxy, counts,
+    obs_high, obs, proxy, counts, flags, contact_bit, contact_own, mocap, home,
 ):  # fmt: skip
     """One env step: the action, ``n_sub`` times servo tick, ``mj_step2``, ``mj_step1``; the obs.
 
-    The policy's action ``a_in`` first becomes the held command (:func:`apply_action`). Stops
-    early, with ``stats[UNSTABLE] = 1``, as soon as MuJoCo reports a diverged state;
-    ``stats[N_DONE]`` holds the number of ticks run. Finally :func:`finish` writes the proxy,
-    the observation of the new state and the end effector's offset from the goal.
+    The policy's action ``a_in`` first becomes the held command (:func:`apply_action`), and
+    collision detection is switched from where the obstacle is (:func:`switch_collisions`,
+    where ``flags`` holds the model's flags; empty: not switched). Stops early, with
+    ``stats[UNSTABLE] = 1``, as soon as MuJoCo reports a diverged state; ``stats[N_DONE]``
+    holds the number of ticks run. Finally :func:`finish` writes the proxy, the observation of
+    the new state and the end effector's offset from the goal.
     """
+    if flags.shape[0]:
+        switch_collisions(flags, contact_bit, contact_own, mocap, home)
     stats[:] = 0.0
     apply_action(a_in, action, cmd, fcfg, stats, jacp.shape[1])
     _loop(

@@ -77,6 +77,55 @@ def set_mujoco_timers(enabled: bool) -> bool:
     return was_on
 
 
+# Offset of mjOption.disableflags from the start of mjModel, once found (see below).
+_FLAGS_OFFSET: int | None = None
+
+
+def _flags_field(model: mujoco.MjModel, address: int) -> bool:
+    """Whether the int32 at ``address`` follows ``model.opt.disableflags`` (restored after)."""
+    field = ctypes.c_int32.from_address(address)
+    old = model.opt.disableflags
+    try:
+        for probe in (0x2A5A, 0x1C3):
+            model.opt.disableflags = probe
+            if field.value != probe:
+                return False
+    finally:
+        model.opt.disableflags = old
+    return field.value == old
+
+
+def disableflags_address(model: mujoco.MjModel) -> int:
+    """Address of ``model.opt.disableflags`` inside the mjModel struct, or 0 if not found.
+
+    The compiled step writes MuJoCo's collision flag itself (``skip_parked_collisions``), so it
+    needs the field's address, which the bindings do not expose. It is found by setting the
+    field to probe values and looking for them among the ints that follow ``opt.gravity`` (a
+    field of the same struct whose address numpy gives): the one place that follows every
+    probe. The offset found once serves every later model, each checked the same way.
+    """
+    global _FLAGS_OFFSET
+    if _FLAGS_OFFSET is not None and _flags_field(model, model._address + _FLAGS_OFFSET):
+        return model._address + _FLAGS_OFFSET
+    start = model.opt.gravity.ctypes.data  # mjOption's ints come after its doubles
+    window = (ctypes.c_int32 * 128).from_address(start)  # inside mjModel (mjVisual follows)
+    old = model.opt.disableflags
+    found = set(range(len(window)))
+    try:
+        for probe in (0x2A5A, 0x1C3, 0x7FF0):
+            model.opt.disableflags = probe
+            found &= {i for i in found if window[i] == probe}
+    finally:
+        model.opt.disableflags = old
+    if len(found) != 1:  # pragma: no cover - only for a MuJoCo with another layout
+        return 0
+    address = start + 4 * found.pop()
+    if not _flags_field(model, address):  # pragma: no cover - as above
+        return 0
+    _FLAGS_OFFSET = address - model._address
+    return address
+
+
 @intrinsic
 def call_model_data(typingctx, fn, m, d):  # pragma: no cover - compiled
     """Call ``void fn(const mjModel* m, mjData* d)`` given the three addresses as int64."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -132,8 +133,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
       :meth:`place_obstacle` has placed it (default ``False``). The arm's geoms collide with
       nothing but the obstacle, so the simulation is bit-identical, and each step's physics
       costs ~20% less. Needs a model in which only the obstacle can collide with anything (else
-      ``ValueError``); move the obstacle with :meth:`place_obstacle` only, since the
-      obstacle's ``mocap_pos`` written directly does not switch collisions back on.
+      ``ValueError``). Every step decides from the obstacle's ``mocap_pos``, so the obstacle
+      may also be moved by writing ``data.mocap_pos`` directly.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
@@ -202,6 +203,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._lookup_ids()
         self._skip_parked = bool(skip_parked_collisions)
         self._flags0 = int(self.model.opt.disableflags)  # the model's own, kept while placed
+        self._contact_bit = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        self._contact_own = self._flags0 & self._contact_bit
         if self._skip_parked:
             others = self._collisions_without_obstacle()
             if others:
@@ -253,8 +256,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # Attributes that point into MjData's memory (or hold addresses, or a renderer): not
     # copied or pickled, but derived again from the copy's own arrays (_attach).
-    _DERIVED = ("_views", "_warning_number", "_sensordata", "_viewed", "_ctx", "_bound",
-                "_held", "_obs_ee", "_renderer", "_viewer")  # fmt: skip
+    _DERIVED = ("_views", "_warning_number", "_sensordata", "_obstacle_pos", "_viewed", "_ctx",
+                "_bound", "_held", "_obs_ee", "_renderer", "_viewer")  # fmt: skip
 
     def _attach(self) -> None:
         """Derive the views into ``data`` and a fresh context row (at creation and unpickling)."""
@@ -263,7 +266,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         # above, the servo's and MuJoCo's. _bind() writes it; step() re-binds whenever the
         # servo's arrays, the force configuration or record_substeps changed.
         self._ctx = np.zeros(kern.N_CTX, dtype=np.int64)
-        self._bound: tuple[Any, ...] = (None,) * 6
+        self._bound: tuple[Any, ...] = (None,) * 7
         self._held: dict[int, np.ndarray] = {}  # the row (-1) and each address's array
         self._renderer: mujoco.Renderer | None = None
         self._viewer: Any = None
@@ -277,6 +280,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._views = (d.site_xpos, d.xanchor, d.xaxis, d.qpos, d.qvel, d.ctrl)
         self._warning_number = d.warning.number
         self._sensordata = d.sensordata
+        self._obstacle_pos = d.mocap_pos[self._obstacle_mocap]
         self._viewed = d
 
     def __getstate__(self) -> dict[str, Any]:
@@ -359,7 +363,6 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if sensor < 0 or m.sensor_type[sensor] != mujoco.mjtSensor.mjSENS_CONTACT:
             raise ValueError("model needs the contact sensor 'obstacle_contact' (found force)")
         self._sensor_adr = int(m.sensor_adr[sensor])
-        self.obstacle_placed = False
         self._home_key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
         # Longest lever arm of each joint about the end effector, for the joint-space defaults:
         # shoulder-to-tip distance at the most stretched elbow angle, and the forearm length.
@@ -463,11 +466,12 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _binding(self) -> tuple[Any, ...]:
         servo = self.servo
-        return (servo.state, servo.out, servo.params, self._fcfg, self.record_substeps, self.data)
+        return (servo.state, servo.out, servo.params, self._fcfg, self.record_substeps, self.data,
+                self.model)  # fmt: skip
 
     def _bind_if_stale(self) -> None:
         """Re-bind if the servo, its arrays, the force bounds, the record or ``data`` changed."""
-        servo, (state, out, params, fcfg, record, data) = self.servo, self._bound
+        servo, (state, out, params, fcfg, record, data, model) = self.servo, self._bound
         if (
             servo.state is not state
             or servo.out is not out
@@ -475,6 +479,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             or self._fcfg is not fcfg
             or self.record_substeps is not record
             or self.data is not data
+            or self.model is not model
         ):
             self._bind()
 
@@ -505,6 +510,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             kern.C_ACTION: self._action, kern.C_ACT_IN: self._act_in, kern.C_OBS_LOW: space.low,
             kern.C_OBS_HIGH: space.high,
             kern.C_OBS: self._obs, kern.C_PROXY: self._proxy, kern.C_COUNTS: self._counts,
+            kern.C_MOCAP: self._obstacle_pos, kern.C_HOME: self._obstacle_home,
         }  # fmt: skip
         if self._held.get(-1) is not c:  # a new row (a vector env's): every address anew
             self._held = {-1: c}
@@ -521,6 +527,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         c[kern.C_NSUB], c[kern.C_LAW], c[kern.C_AXIS] = self.n_substeps, servo.law, servo.axis_norm
         c[kern.C_JOINT], c[kern.C_RECORD] = self.joint_space, self.record_substeps
         c[kern.C_SENSOR_ADR] = self._sensor_adr
+        c[kern.C_FLAGS] = self._flags_address() if self._skip_parked else 0
+        c[kern.C_CBIT], c[kern.C_COWN] = self._contact_bit, self._contact_own
         c[kern.C_NOISY], c[kern.C_WARN0] = self._sensor_noise > 0.0, self._warnings0
         shapes = {
             kern.C_N: 2, kern.C_NSITE: m.nsite, kern.C_NJNT: m.njnt, kern.C_NQ: m.nq,
@@ -533,6 +541,18 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             c[col] = value
         self._bound = self._binding()
         self._obs_ee = self._obs[0:2]
+
+    def _flags_address(self) -> int:
+        """Where the compiled step writes the collision flag (see ``_mjcall``), or 0."""
+        address = _mjcall.disableflags_address(self.model)
+        if not address:  # pragma: no cover - only for a MuJoCo with another struct layout
+            warnings.warn(
+                "mjOption.disableflags not found in this MuJoCo's mjModel: with "
+                "skip_parked_collisions, move the obstacle with place_obstacle() only",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return address
 
     def _warning_count(self) -> int:
         number = self._warning_number
@@ -568,7 +588,6 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if pos is None:
             d.mocap_pos[self._obstacle_mocap] = self._obstacle_home
             d.mocap_quat[self._obstacle_mocap] = (1.0, 0.0, 0.0, 0.0)
-            self.obstacle_placed = False
         else:
             pos = np.asarray(pos, dtype=np.float64)
             if pos.shape != (2,) or not np.all(np.isfinite(pos)) or not math.isfinite(yaw):
@@ -576,11 +595,25 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             z = d.site_xpos[self._site_id, 2]  # the arm's plane
             d.mocap_pos[self._obstacle_mocap] = (pos[0], pos[1], z)
             d.mocap_quat[self._obstacle_mocap] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-            self.obstacle_placed = True
-        if self._skip_parked:  # nothing can collide with the parked obstacle: skip the search
-            parked = 0 if self.obstacle_placed else int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-            self.model.opt.disableflags = self._flags0 | parked
+        if self._skip_parked:
+            self._switch_collisions()
         mujoco.mj_forward(self.model, d)
+
+    @property
+    def obstacle_placed(self) -> bool:
+        """Whether the obstacle is in the arm's reach (its ``mocap_pos`` is not the parked one)."""
+        return not np.array_equal(self.data.mocap_pos[self._obstacle_mocap], self._obstacle_home)
+
+    def _switch_collisions(self) -> None:
+        """Collision detection off while the obstacle is parked, else as the model has it.
+
+        For ``skip_parked_collisions``; the other flags stay as they are. The compiled step does
+        the same at every step (``_kernels.switch_collisions``), so that a ``mocap_pos`` written
+        directly counts too.
+        """
+        bit, flags = self._contact_bit, self.model.opt.disableflags
+        parked = not self.obstacle_placed  # nothing can collide with it: skip the search
+        self.model.opt.disableflags = (flags & ~bit) | (bit if parked else self._contact_own)
 
     @property
     def skip_parked_collisions(self) -> bool:
@@ -812,6 +845,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         record, noisy = bool(c[kern.C_RECORD]), bool(c[kern.C_NOISY])
         rec = self._rec if record else self._no_rec
         stats = self._stats
+        if c[kern.C_FLAGS]:  # as the compiled step
+            self._switch_collisions()
         stats[:] = 0.0
         kern.apply_action(self._act_in, self._action, self._command, self._fcfg, stats, 2)
         for i in range(self.n_substeps):
