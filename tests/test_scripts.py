@@ -33,3 +33,29 @@ def test_demo_rollout_reports_the_servos_bounds() -> None:
     r = demo.step_rollout("vbpsmc", seconds=1.0)
     assert r["peak_force"] <= 80.0 and 0.25 <= r["peak_speed"] < 0.4
     assert demo.step_rollout("pid", seconds=1.0)["peak_force"] > 80.0
+
+
+def test_the_benchs_episodes_replay_the_env_through_its_resets() -> None:
+    """``record_trajectory`` with a time limit: each episode, replayed raw from its reset
+    state, ends where an env stepped the same way (and reset at the same steps) is."""
+    import mujoco
+    import numpy as np
+    from mujoco import rollout
+
+    from vbpsmc_gym.envs import VBPSMCArmEnv
+
+    states, controls = bench.record_trajectory([VBPSMCArmEnv()], 30, seed=5, episode_steps=10)
+    assert states.shape[0] == 3 and controls.shape[:2] == (3, 10 * 20)
+    ref = VBPSMCArmEnv()
+    ref.reset(seed=5)
+    m, spec, ends = ref.model, mujoco.mjtState.mjSTATE_FULLPHYSICS, []
+    for k, action in enumerate(bench._schedule(30)):
+        ref.step(action)
+        if k % 10 == 9:
+            end = np.zeros(mujoco.mj_stateSize(m, spec))
+            mujoco.mj_getState(m, ref.data, end, spec)
+            ends.append(end)
+            ref.reset()
+    replayed, _ = rollout.rollout(m, mujoco.MjData(m), states, controls)
+    np.testing.assert_array_equal(replayed[:, -1], np.array(ends))
+    assert not np.array_equal(states[1], states[2])  # every episode from its own reset

@@ -69,27 +69,38 @@ def _env_runner(stepper: gym.Env):
 
 
 def record_trajectory(
-    envs: list[VBPSMCArmEnv], steps: int, seed: int = 0
+    envs: list[VBPSMCArmEnv], steps: int, seed: int = 0, episode_steps: int | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Run ``envs`` (with ``record_substeps``) on the schedule; their initial states and torques.
 
+    Args:
+        envs: The envs, reset with ``seed + i`` first.
+        steps: Env steps per env.
+        seed: Seed of the first env.
+        episode_steps: Reset every this many steps (a time limit), each episode a trajectory of
+            its own from its reset state (``None``: one episode of ``steps``).
+
     Returns:
-        Initial full-physics states ``(N, nstate)`` and the torque applied at every tick
-        ``(N, steps * n_substeps, nu)``, ready for ``mujoco.rollout``.
+        Initial full-physics states ``(M, nstate)`` and the torque applied at every tick
+        ``(M, L * n_substeps, nu)`` of the ``M`` episodes of ``L`` steps, ready for
+        ``mujoco.rollout``.
     """
+    length = steps if episode_steps is None else min(episode_steps, steps)
     actions = _schedule(steps, len(envs))
     states, controls = [], []
     for i, env in enumerate(envs):
         env.record_substeps = True
         env.reset(seed=seed + i)
-        state = np.zeros(mujoco.mj_stateSize(env.model, STATE))
-        mujoco.mj_getState(env.model, env.data, state, STATE)
-        torques = []
-        for k in range(steps):
-            *_, info = env.step(actions[k, i])
-            torques.append(info["substeps"]["torque"])
-        states.append(state)
-        controls.append(np.concatenate(torques))
+        for start in range(0, steps - length + 1, length):
+            state = np.zeros(mujoco.mj_stateSize(env.model, STATE))
+            mujoco.mj_getState(env.model, env.data, state, STATE)
+            torques = []
+            for k in range(start, start + length):
+                *_, info = env.step(actions[k, i])
+                torques.append(info["substeps"]["torque"])
+            states.append(state)
+            controls.append(np.concatenate(torques))
+            env.reset()  # the next episode (as the time limit's reset)
     return np.array(states), np.array(controls)
 
 
@@ -163,7 +174,10 @@ def measure(
 
     run_env(200)  # warm-up: numba kernels loaded, caches hot
     run_raw(200)
-    states, controls = record_trajectory([VBPSMCArmEnv(**kwargs)], steps)
+    # The env's trajectory replayed raw; through gym.make with the TimeLimit's resets, as the
+    # wrapped env runs (each episode from its reset state).
+    episode = env.spec.max_episode_steps if env is not None and env.spec is not None else None
+    states, controls = record_trajectory([VBPSMCArmEnv(**kwargs)], steps, episode_steps=episode)
     blocks = [lambda: run_env(steps), lambda: run_raw(steps), replay(model, states, controls)]
     return _row(*(t / steps for t in _interleaved(blocks, repeats)))
 
