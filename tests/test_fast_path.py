@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from helpers import assert_same
@@ -315,6 +316,63 @@ def test_parked_collisions_switch_with_the_obstacle(tmp_path) -> None:
     env.reset(seed=0)
     env.place_obstacle(np.array([0.0, 0.4]))
     assert env.model.opt.disableflags == contact
+
+
+def _limit_rollout(skip: bool, servo: str, fused: bool = True, model_file: str | None = None):
+    """Bang-bang commands that drive PID into the joint limits, the wall placed a while."""
+    kwargs = {} if model_file is None else {"model_file": model_file}
+    env = gym.make("VBPSMCArm-v0", servo=servo, record_substeps=True,
+                   skip_parked_collisions=skip, **kwargs).unwrapped  # fmt: skip
+    env._fused = fused
+    rng = np.random.default_rng(0)
+    out, limits, contacts = [env.reset(seed=0)], 0, 0
+    for k in range(300):
+        if k % 100 == 0:
+            action = rng.choice([-1.0, 1.0], 2)
+        if k % 7 == 0:
+            action = np.clip(action + rng.normal(0, 0.5, 2), -1, 1)
+        if k in (150, 230):
+            env.place_obstacle(np.array([0.05, 0.5]) if k == 150 else None)
+        step = env.step(action)
+        # Between steps the model's flags are its own: mj_forward sees every constraint.
+        assert not env.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+        out.append((*step, env.data.qpos.copy(), env.data.qvel.copy(), env.data.qacc.copy()))
+        limits += step[4]["violations"]["joint_limit"]
+        contacts += step[4]["violations"]["contact"]
+    return out, limits, contacts, env
+
+
+@pytest.mark.parametrize("servo", ["pid", "vbpsmc"])
+@pytest.mark.parametrize("fused", [True, False])
+def test_skipping_the_constraint_stage_changes_nothing(servo: str, fused: bool) -> None:
+    """With the obstacle parked and the joints inside their limits the step turns MuJoCo's
+    constraint stage off as well: the same steps, limits hit (PID) and contacts included."""
+    skipped, n_lim, n_con, env = _limit_rollout(True, servo, fused)
+    full, n_lim_full, n_con_full, _ = _limit_rollout(False, servo, fused)
+    assert env._ctx[vbpsmc_gym.envs._kernels.C_CONS] == 1
+    assert_same(skipped, full)
+    assert (n_lim, n_con) == (n_lim_full, n_con_full)
+    assert (n_lim > 0) == (servo == "pid")  # PID overshoots into the limits, VB-PSMC does not
+
+
+def test_the_constraint_stage_runs_for_models_with_other_constraints(tmp_path) -> None:
+    """Friction loss is a constraint at every tick: skipping the stage would drop it."""
+    from vbpsmc_gym.assets import model_path
+
+    xml = model_path().read_text()
+    joint = '<joint armature="0.8" damping="1.0" range="-0.7 2.4"/>'
+    assert joint in xml
+    path = tmp_path / "friction.xml"
+    path.write_text(xml.replace(joint, joint.replace("/>", ' frictionloss="2.0"/>')))
+    skipped, *_, env = _limit_rollout(True, "pid", model_file=str(path))
+    full, *_ = _limit_rollout(False, "pid", model_file=str(path))
+    assert not env._skip_constraints and env._ctx[vbpsmc_gym.envs._kernels.C_CONS] == 0
+    assert_same(skipped, full)
+    weld = tmp_path / "equality.xml"
+    weld.write_text(xml.replace("<actuator>", '<equality><joint joint1="elbow" polycoef="1 0 0 0 0"'
+                                              "/></equality>\n  <actuator>"))  # fmt: skip
+    assert not gym.make("VBPSMCArm-v0", model_file=str(weld),
+                        skip_parked_collisions=True).unwrapped._skip_constraints  # fmt: skip
 
 
 def _moved_by_hand(env: gym.Env, steps: int = 150) -> tuple[list, int]:

@@ -11,8 +11,10 @@
    ``mj_step1``/``mj_step2`` swapped for an empty function (the servo and its bookkeeping), and
    ``env.step`` against the compiled step alone (the Python side);
 5. VB-PSMC again without MuJoCo's profiling timers, and then also with
-   ``skip_parked_collisions`` (as ``train/ppo.py`` runs it), its raw physics likewise: what the
-   skipped collision detection saves of the physics.
+   ``skip_parked_collisions`` (as ``train/ppo.py`` runs it), its raw physics likewise (without
+   collision detection, and without the constraint stage, which the env skips while no joint
+   is at a limit: the bench's trajectories reach none): what the skipped stages save of the
+   physics.
 
 Raw physics is timed twice. The issue's baseline steps the arm from its ``home`` keyframe with
 zero torque: the arm rests there, and MuJoCo's cost depends on the configuration (a resting
@@ -151,9 +153,9 @@ def measure(
     """Time one configuration; returns seconds per step and the ratios to raw physics.
 
     Raw physics is ``mj_step(nstep=n_substeps)`` from ``home`` and the replay of the env's
-    own trajectory, both on the env's model (with collision detection off, too, where
-    ``skip_parked_collisions`` turns it off); ``wrapped`` times the env made by ``gym.make``,
-    with its wrappers.
+    own trajectory, both on the env's model (with collision detection and the constraint stage
+    off, too, where ``skip_parked_collisions`` turns them off); ``wrapped`` times the env made
+    by ``gym.make``, with its wrappers.
     """
     kwargs = {"servo": servo, "space": space, "control_dt": control_dt,
               "skip_parked_collisions": skip_parked_collisions}  # fmt: skip
@@ -168,6 +170,21 @@ def measure(
     mujoco.mj_resetDataKeyframe(model, data, 0)
     nsub = base.n_substeps
 
+    # The env turns the constraint stage back on after every step; raw physics skips it too.
+    skipped = int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT) if skip_parked_collisions else 0
+
+    def without_constraints(run):
+        def timed(*args: int) -> None:
+            flags = model.opt.disableflags
+            model.opt.disableflags = flags | skipped
+            try:
+                run(*args)
+            finally:
+                model.opt.disableflags = flags
+
+        return timed
+
+    @without_constraints
     def run_raw(n: int) -> None:
         for _ in range(n):
             mujoco.mj_step(model, data, nstep=nsub)
@@ -178,7 +195,8 @@ def measure(
     # wrapped env runs (each episode from its reset state).
     episode = env.spec.max_episode_steps if env is not None and env.spec is not None else None
     states, controls = record_trajectory([VBPSMCArmEnv(**kwargs)], steps, episode_steps=episode)
-    blocks = [lambda: run_env(steps), lambda: run_raw(steps), replay(model, states, controls)]
+    blocks = [lambda: run_env(steps), lambda: run_raw(steps),
+              without_constraints(replay(model, states, controls))]  # fmt: skip
     return _row(*(t / steps for t in _interleaved(blocks, repeats)))
 
 
@@ -343,7 +361,8 @@ def main(argv: list[str] | None = None) -> None:
         for table, skip in (("no_timers", False), ("no_timers_skip_parked", True)):
             if skip:
                 print(f"and with skip_parked_collisions=True (raw physics likewise without "
-                      f"collision detection; saved: raw physics with it / without):\n"
+                      f"collision detection and constraint stage; saved: raw physics with them / "
+                      f"without):\n"
                       f"{'space':6} {'env.step':>9} {'mj_step x20':>11} {'ratio':>6} "
                       f"{'same traj.':>10} {'ratio':>6} {'saved':>6}  (vbpsmc)")  # fmt: skip
             for space in args.spaces:

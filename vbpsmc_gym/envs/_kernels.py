@@ -49,12 +49,14 @@ N_COUNTS = len(VIOLATIONS)
  C_IDX, C_FCFG, C_STATS, C_JACP, C_REC, C_NOISE, C_SENSOR, C_WARN, C_WIDS, C_GOAL, C_ACTION,
  C_ACT_IN, C_OBS_LOW, C_OBS_HIGH, C_OBS, C_PROXY, C_COUNTS, C_N, C_NSITE, C_NJNT, C_NQ, C_NV,
  C_NU, C_NIDX, C_NFCFG, C_NREC, C_NCOL, C_NSENS, C_NWARN, C_NWIDS, C_NOBS, C_FLAGS, C_CBIT,
- C_COWN, C_MOCAP, C_HOME) = range(59)  # fmt: skip
-N_CTX = 59
+ C_COWN, C_MOCAP, C_HOME, C_CONS, C_XBIT, C_XOWN, C_LIMITS) = range(63)  # fmt: skip
+N_CTX = 63
 # C_FLAGS: address of the model's opt.disableflags (int32) if the step switches collision
 # detection with the obstacle (skip_parked_collisions), else 0; C_CBIT: MuJoCo's mjDSBL_CONTACT;
 # C_COWN: the model's own value of that bit; C_MOCAP, C_HOME: the obstacle's mocap_pos and its
-# parked position (3 doubles each).
+# parked position (3 doubles each). C_CONS: whether the step also switches the constraint stage
+# (switch_constraints); C_XBIT: mjDSBL_CONSTRAINT; C_XOWN: the model's own value of that bit;
+# C_LIMITS: a (3, nj) array of the joints' lower and upper limits and margins (±inf: none).
 # C_IDX, C_WIDS and C_COUNTS (the violation counts, VIOLATIONS' order) hold int64 arrays;
 # C_WARN MuJoCo's int32 warning counters, a strided view (every other int32 of mjData.warning).
 # rec columns: ee_pos (2), ee_vel (2), command (n), proxy (n), force (n), torque (nj), contact
@@ -277,6 +279,27 @@ def switch_collisions(flags, bit, own, mocap, home):  # pragma: no cover - compi
 
 
 @njit(cache=True, inline="always")
+def switch_constraints(flags, contact_bit, bit, own, qpos, idx, limits):  # pragma: no cover
+    """The constraint stage off (``bit`` in ``flags[0]``) while MuJoCo would make no constraint.
+
+    Called before each ``mj_step1``, which makes the constraints of the tick (``mj_step2``
+    solves them): with collision detection off (``contact_bit``: the obstacle parked) and
+    every joint inside its limits, by MuJoCo's own test (``mj_instantiateLimit``: a limit
+    is active when ``q - low < margin`` or ``high - q < margin``), there is none, and
+    ``mj_step2`` with no constraint takes the unconstrained acceleration either way. Only for
+    models whose constraints are these joints' limits and contacts (the env checks). Else, and
+    after the step's ticks, the bit is the model's own (``own``).
+    """
+    free = (flags[0] & contact_bit) != 0
+    nj = limits.shape[1]
+    for i in range(nj):
+        q = qpos[idx[1 + nj + i]]
+        if q - limits[0, i] < limits[2, i] or limits[1, i] - q < limits[2, i]:
+            free = False
+    flags[0] = (flags[0] & ~bit) | (bit if free else own)
+
+
+@njit(cache=True, inline="always")
 def diverged(warning_number, warning_ids, baseline):  # pragma: no cover - compiled
     """Whether MuJoCo's divergence warnings rose above ``baseline`` (it then reset mjData)."""
     total = 0
@@ -332,6 +355,8 @@ def run_row(c):  # pragma: no cover - compiled
         carray(_i64_ptr(c[C_COUNTS]), N_COUNTS),
         carray(_i32_ptr(c[C_FLAGS]), n_flags), np.int32(c[C_CBIT]),
         np.int32(c[C_COWN]), carray(_f64_ptr(c[C_MOCAP]), 3), carray(_f64_ptr(c[C_HOME]), 3),
+        c[C_CONS] != 0, np.int32(c[C_XBIT]), np.int32(c[C_XOWN]),
+        carray(_f64_ptr(c[C_LIMITS]), (3, nj)),
     )  # fmt: skip
 
 
@@ -340,13 +365,15 @@ def run_substeps(  # pragma: no cover - compiled
     fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
     xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
     sensordata, sensor_adr, warning_number, warning_ids, warnings0, goal, action, a_in, obs_low,
-    obs_high, obs, proxy, counts, flags, contact_bit, contact_own, mocap, home,
+    obs_high, obs, proxy, counts, flags, contact_bit, contact_own, mocap, home, cons,
+    constraint_bit, constraint_own, limits,
 ):  # fmt: skip
     """One env step: the action, ``n_sub`` times servo tick, ``mj_step2``, ``mj_step1``; the obs.
 
     The policy's action ``a_in`` first becomes the held command (:func:`apply_action`), and
     collision detection is switched from where the obstacle is (:func:`switch_collisions`,
-    where ``flags`` holds the model's flags; empty: not switched). Stops early, with
+    where ``flags`` holds the model's flags; empty: not switched), and with ``cons`` the
+    constraint stage at every tick (:func:`switch_constraints`). Stops early, with
     ``stats[UNSTABLE] = 1``, as soon as MuJoCo reports a diverged state; ``stats[N_DONE]``
     holds the number of ticks run. Finally :func:`finish` writes the proxy, the observation of
     the new state and the end effector's offset from the goal.
@@ -358,8 +385,11 @@ def run_substeps(  # pragma: no cover - compiled
     _loop(
         fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
         xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
-        sensordata, sensor_adr, warning_number, warning_ids, warnings0,
+        sensordata, sensor_adr, warning_number, warning_ids, warnings0, flags, contact_bit,
+        cons, constraint_bit, constraint_own, limits,
     )  # fmt: skip
+    if cons:  # between steps the model's flags are its own (mj_forward sees every constraint)
+        flags[0] = (flags[0] & ~constraint_bit) | constraint_own
     finish(st, prm, proxy, xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low,
            obs_high, jacp, obs, stats, counts)  # fmt: skip
 
@@ -448,7 +478,8 @@ def finish(  # pragma: no cover - compiled
 def _loop(  # pragma: no cover - compiled
     fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
     xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
-    sensordata, sensor_adr, warning_number, warning_ids, warnings0,
+    sensordata, sensor_adr, warning_number, warning_ids, warnings0, flags, contact_bit, cons,
+    constraint_bit, constraint_own, limits,
 ):  # fmt: skip
     for i in range(n_sub):
         row = i if record else -1
@@ -458,6 +489,9 @@ def _loop(  # pragma: no cover - compiled
         )  # fmt: skip
         call_model_data(fn_step2, m_ptr, d_ptr)
         after_step2(sensordata, sensor_adr, stats, rec, row)
+        if cons:
+            switch_constraints(flags, contact_bit, constraint_bit, constraint_own, qpos, idx,
+                               limits)  # fmt: skip
         call_model_data(fn_step1, m_ptr, d_ptr)
         stats[N_DONE] = i + 1
         if diverged(warning_number, warning_ids, warnings0):

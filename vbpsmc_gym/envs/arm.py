@@ -134,7 +134,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
       nothing but the obstacle, so the simulation is bit-identical, and each step's physics
       costs ~20% less. Needs a model in which only the obstacle can collide with anything (else
       ``ValueError``). Every step decides from the obstacle's ``mocap_pos``, so the obstacle
-      may also be moved by writing ``data.mocap_pos`` directly.
+      may also be moved by writing ``data.mocap_pos`` directly. Where the model's only other
+      constraints are the arm's joint limits, the ticks at which no joint is at a limit also
+      skip MuJoCo's constraint stage (``mjDSBL_CONSTRAINT``; there is nothing to make or solve),
+      again bit-identically, for another ~9% of the step; between steps the model's flags are
+      its own.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
@@ -205,6 +209,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._flags0 = int(self.model.opt.disableflags)  # the model's own, kept while placed
         self._contact_bit = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         self._contact_own = self._flags0 & self._contact_bit
+        self._constraint_bit = int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+        self._constraint_own = self._flags0 & self._constraint_bit
         if self._skip_parked:
             others = self._collisions_without_obstacle()
             if others:
@@ -212,6 +218,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                     "skip_parked_collisions needs a model in which only the obstacle collides, "
                     f"but these geoms can collide with each other: {others}"
                 )
+        # With the obstacle parked MuJoCo makes no constraint unless a joint is at a limit: the
+        # step then turns the constraint stage off as well (_kernels.switch_constraints), where
+        # the model has no other kind of constraint.
+        self._skip_constraints = self._skip_parked and self._only_joint_limits()
         self.goal_region = (TASK_WORKSPACE[0].copy(), TASK_WORKSPACE[1].copy())
         if self.joint_space:
             self.workspace = (self._jnt_range[0] + JOINT_MARGIN, self._jnt_range[1] - JOINT_MARGIN)
@@ -345,6 +355,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             np.where(limited, m.actuator_ctrlrange[act, 1], np.inf),
         )
         self._jnt_ids = np.array(ids)
+        # MuJoCo's limit test per joint (mj_instantiateLimit): lower, upper limit, margin.
+        limited = m.jnt_limited[ids].astype(bool)
+        self._limits = np.array([np.where(limited, m.jnt_range[ids, 0], -np.inf),
+                                 np.where(limited, m.jnt_range[ids, 1], np.inf),
+                                 m.jnt_margin[ids]])  # fmt: skip
         # Every joint must move the end effector (a serial chain), for ee_jacobian().
         for jid in ids:
             body, ancestors = m.site_bodyid[site], set()
@@ -511,6 +526,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             kern.C_OBS_HIGH: space.high,
             kern.C_OBS: self._obs, kern.C_PROXY: self._proxy, kern.C_COUNTS: self._counts,
             kern.C_MOCAP: self._obstacle_pos, kern.C_HOME: self._obstacle_home,
+            kern.C_LIMITS: self._limits,
         }  # fmt: skip
         if self._held.get(-1) is not c:  # a new row (a vector env's): every address anew
             self._held = {-1: c}
@@ -529,6 +545,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         c[kern.C_SENSOR_ADR] = self._sensor_adr
         c[kern.C_FLAGS] = self._flags_address() if self._skip_parked else 0
         c[kern.C_CBIT], c[kern.C_COWN] = self._contact_bit, self._contact_own
+        c[kern.C_CONS] = c[kern.C_FLAGS] != 0 and self._skip_constraints
+        c[kern.C_XBIT], c[kern.C_XOWN] = self._constraint_bit, self._constraint_own
         c[kern.C_NOISY], c[kern.C_WARN0] = self._sensor_noise > 0.0, self._warnings0
         shapes = {
             kern.C_N: 2, kern.C_NSITE: m.nsite, kern.C_NJNT: m.njnt, kern.C_NQ: m.nq,
@@ -599,6 +617,20 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             self._switch_collisions()
         mujoco.mj_forward(self.model, d)
 
+    def _switch_constraints(self, free: bool) -> None:
+        """The constraint stage off if ``free`` and MuJoCo would make no constraint now.
+
+        Else the bit is the model's own. ``_kernels.switch_constraints`` in Python.
+        """
+        m, bit = self.model, self._constraint_bit
+        flags = m.opt.disableflags
+        if free and flags & self._contact_bit:
+            q, (low, high, margin) = self.data.qpos[self._qadr], self._limits
+            free = not np.any((q - low < margin) | (high - q < margin))
+        else:
+            free = False
+        m.opt.disableflags = (flags & ~bit) | (bit if free else self._constraint_own)
+
     @property
     def obstacle_placed(self) -> bool:
         """Whether the obstacle is in the arm's reach (its ``mocap_pos`` is not the parked one)."""
@@ -619,6 +651,22 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     def skip_parked_collisions(self) -> bool:
         """Whether MuJoCo's collision detection is off while the obstacle is parked."""
         return self._skip_parked
+
+    def _only_joint_limits(self) -> bool:
+        """Whether the model's constraints are contacts and the env's joints' limits only.
+
+        MuJoCo's other kinds (``mj_makeConstraint``): equality constraints, friction loss of
+        dofs and tendons, limits of other joints and of tendons, and flexes.
+        """
+        m = self.model
+        others = [j for j in range(m.njnt) if m.jnt_limited[j] and j not in self._jnt_ids]
+        return (
+            m.neq == 0
+            and not np.any(m.dof_frictionloss > 0)
+            and not (np.any(m.tendon_limited) or np.any(m.tendon_frictionloss > 0))
+            and not others
+            and m.nflex == 0
+        )
 
     def _collisions_without_obstacle(self) -> list[tuple[str, str]]:
         """The pairs of geoms other than the obstacle that MuJoCo's filters let collide.
@@ -858,11 +906,15 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             )  # fmt: skip
             mujoco.mj_step2(m, d)
             kern.after_step2(self._sensordata, self._sensor_adr, stats, rec, row)
+            if c[kern.C_CONS]:
+                self._switch_constraints(free=True)
             mujoco.mj_step1(m, d)
             stats[kern.N_DONE] = i + 1
             if kern.diverged(self._warning_number, self._warning_ids, c[kern.C_WARN0]):
                 stats[kern.UNSTABLE] = 1.0
                 break
+        if c[kern.C_CONS]:
+            self._switch_constraints(free=False)
         space = self.observation_space
         kern.finish(st, prm, self._proxy, xpos, xanchor, xaxis, qpos, qvel, self._idx, self._goal,
                     self._action, space.low, space.high, self._jacp, self._obs, stats,
