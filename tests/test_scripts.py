@@ -15,6 +15,7 @@ def test_bench_writes_every_table(tmp_path: Path) -> None:
     rows = json.loads(out.read_text())
     tables = {"single", "substeps", "vector", "no_timers", "no_timers_skip_parked", "breakdown"}
     assert {r["table"] for r in rows} == tables
+    assert {r["env"] for r in rows if r["table"] == "single"} == {"raw", "reset", "make"}
     (skip,) = [r for r in rows if r["table"] == "no_timers_skip_parked"]
     (full,) = [r for r in rows if r["table"] == "no_timers"]
     assert skip["physics_saved"] == 1 - skip["raw_mj_step_us"] / full["raw_mj_step_us"]

@@ -3,7 +3,9 @@
 ``python -m vbpsmc_gym.bench`` times, in one run on the same model:
 
 1. ``env.step`` of ``VBPSMCArm-v0`` (``n_substeps`` servo ticks) against raw
-   ``mujoco.mj_step(model, data, nstep=n_substeps)``, for every servo and space;
+   ``mujoco.mj_step(model, data, nstep=n_substeps)``, for every servo and space: the env
+   itself, the env reset by hand every 200 steps (as the time limit does), and the env made by
+   ``gym.make`` (its wrappers, and the time limit's resets);
 2. the same for 10, 20 and 50 substeps per step (``control_dt`` 0.01, 0.02, 0.05 s);
 3. the native vector env of N = 1, 4, 16, 64 arms (time per arm and step) against MuJoCo's
    multithreaded ``mujoco.batch.Batch`` stepping the same N arms (``nstep=20``);
@@ -41,6 +43,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from vbpsmc_gym import MAX_EPISODE_STEPS as EPISODE
 from vbpsmc_gym import set_mujoco_timers  # (the import registers the env)
 from vbpsmc_gym.envs import VBPSMCArmEnv
 
@@ -57,14 +60,20 @@ def _schedule(steps: int, n_envs: int | None = None) -> np.ndarray:
     return _actions(n_envs)[(np.arange(steps) // 25) % 50]
 
 
-def _env_runner(stepper: gym.Env):
-    """A callable stepping ``stepper`` ``n`` times on the action schedule, resetting when done."""
+def _env_runner(stepper: gym.Env, reset_every: int | None = None):
+    """A callable stepping ``stepper`` ``n`` times on the action schedule, resetting when done.
+
+    ``reset_every``: also reset after every this many steps (counted over the calls), as a
+    time limit does.
+    """
     actions = _actions()
+    count = [0]
 
     def run(n: int) -> None:
         for i in range(n):
             _, _, term, trunc, _ = stepper.step(actions[(i // 25) % 50])
-            if term or trunc:
+            count[0] += 1
+            if term or trunc or (reset_every and count[0] % reset_every == 0):
                 stepper.reset()
 
     return run
@@ -147,6 +156,7 @@ def measure(
     steps: int = 2000,
     repeats: int = 5,
     wrapped: bool = False,
+    reset_every: int | None = None,
     control_dt: float = 0.02,
     skip_parked_collisions: bool = False,
 ) -> dict[str, float]:
@@ -155,7 +165,8 @@ def measure(
     Raw physics is ``mj_step(nstep=n_substeps)`` from ``home`` and the replay of the env's
     own trajectory, both on the env's model (with collision detection and the constraint stage
     off, too, where ``skip_parked_collisions`` turns them off); ``wrapped`` times the env made
-    by ``gym.make``, with its wrappers.
+    by ``gym.make``, with its wrappers; ``reset_every`` resets the unwrapped env by hand after
+    that many steps (the time limit's resets without the wrappers).
     """
     kwargs = {"servo": servo, "space": space, "control_dt": control_dt,
               "skip_parked_collisions": skip_parked_collisions}  # fmt: skip
@@ -163,7 +174,7 @@ def measure(
     base = env.unwrapped if env is not None else VBPSMCArmEnv(**kwargs)
     stepper = env if env is not None else base
     stepper.reset(seed=0)
-    run_env = _env_runner(stepper)
+    run_env = _env_runner(stepper, reset_every)
 
     model = base.model
     data = mujoco.MjData(model)
@@ -194,6 +205,7 @@ def measure(
     # The env's trajectory replayed raw; through gym.make with the TimeLimit's resets, as the
     # wrapped env runs (each episode from its reset state).
     episode = env.spec.max_episode_steps if env is not None and env.spec is not None else None
+    episode = reset_every or episode
     states, controls = record_trajectory([VBPSMCArmEnv(**kwargs)], steps, episode_steps=episode)
     blocks = [lambda: run_env(steps), lambda: run_raw(steps),
               without_constraints(replay(model, states, controls))]  # fmt: skip
@@ -301,9 +313,9 @@ def main(argv: list[str] | None = None) -> None:
           f" {'same traj.':>10} {'ratio':>6}")  # fmt: skip
     for space in args.spaces:
         for servo in args.servos:
-            for wrapped in (False, True):
-                r = measure(servo, space, args.steps, args.repeats, wrapped)
-                label = "make" if wrapped else "raw"
+            for label, wrapped, every in (("raw", False, None), ("reset", False, EPISODE),
+                                          ("make", True, None)):  # fmt: skip
+                r = measure(servo, space, args.steps, args.repeats, wrapped, every)
                 rows.append({"table": "single", "servo": servo, "space": space, "env": label,
                              **r})  # fmt: skip
                 print(
@@ -312,8 +324,9 @@ def main(argv: list[str] | None = None) -> None:
                     f"{r['raw_same_trajectory_us']:8.1f}us {r['ratio_same_trajectory']:6.2f}"
                 )
     print(
-        "raw = VBPSMCArmEnv.step; make = gym.make(...) with Gymnasium's TimeLimit, "
-        "OrderEnforcing and PassiveEnvChecker wrappers.\nmj_step x20: from the home keyframe; "
+        "raw = VBPSMCArmEnv.step; reset = the same, reset every 200 steps (as the time limit "
+        "does); make = gym.make(...)\nwith Gymnasium's TimeLimit, OrderEnforcing and "
+        "PassiveEnvChecker wrappers.\nmj_step x20: from the home keyframe; "
         "same traj.: mujoco.rollout replaying the env's own trajectory (its torques)."
     )
     print(f"\n{'substeps':>8} {'env.step':>9} {'mj_step xN':>10} {'ratio':>6} {'same traj.':>10}"
