@@ -58,6 +58,31 @@ def test_step_outputs_are_not_overwritten_by_the_next_step() -> None:
     envs.close()
 
 
+def test_sb3_step_outputs_are_not_overwritten_by_the_next_step() -> None:
+    """The SB3 adapter reuses the compiled step's output arrays; what it returns is copied
+    out of them (episode ends included: the time limit is 4 steps here)."""
+    import copy
+
+    from vbpsmc_gym.sb3 import make_sb3_vec_env
+
+    venv = make_sb3_vec_env(3, max_episode_steps=4)
+    venv.seed(5)
+    venv.reset()
+    rng = np.random.default_rng(2)
+    kept = []
+    for _ in range(5):
+        venv.step_async(rng.uniform(-1, 1, (3, 2)))
+        kept.append(venv.step_wait())
+    assert kept[3][2].all() and "episode" in kept[3][3][0]  # the episodes ended at step 4
+    frozen = copy.deepcopy(kept)
+    for _ in range(5):
+        venv.step_async(rng.uniform(-1, 1, (3, 2)))
+        venv.step_wait()
+    for out, before in zip(kept, frozen, strict=True):
+        assert_same(list(out), list(before))
+    venv.close()
+
+
 @pytest.mark.parametrize("dtype", [np.float32, np.int64, np.bool_, object])
 def test_actions_of_other_dtypes_step_as_their_float64_values(dtype: type) -> None:
     """float32, integer, bool and object actions give what the same actions as float64 give."""

@@ -54,8 +54,8 @@ class SB3VecEnv(VecEnv):
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None
         self._seeds: list[int | None] | None = None
-        self._returns = [0.0] * venv.num_envs
-        self._lengths = [0] * venv.num_envs
+        self._returns = np.zeros(venv.num_envs)  # float64 sums, as Python's floats
+        self._lengths = np.zeros(venv.num_envs, dtype=np.int64)
         self._start = time.time()
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
@@ -67,8 +67,8 @@ class SB3VecEnv(VecEnv):
         """Reset all envs (with the seeds given to :meth:`seed`, once)."""
         obs, _ = self.venv.reset(seed=self._seeds)
         self._seeds = None
-        self._returns = [0.0] * self.num_envs
-        self._lengths = [0] * self.num_envs
+        self._returns[:] = 0.0
+        self._lengths[:] = 0
         self.reset_infos = [{} for _ in range(self.num_envs)]
         return obs
 
@@ -83,7 +83,7 @@ class SB3VecEnv(VecEnv):
         ``info`` is not needed here).
         """
         venv = self.venv
-        r = venv._advance(self._actions)
+        r = venv._advance(self._actions, fresh=False)  # what SB3 keeps is copied below
         obs, rewards = r.obs, r.rewards
         dones = r.terminated | r.truncated
         # One list per entry (_FLOAT_KEYS, _FLAG_KEYS, then the violations), one item per arm:
@@ -100,17 +100,16 @@ class SB3VecEnv(VecEnv):
                 cost, speed, force, dist, success, unstable, *r.ints.tolist(), strict=True
             )
         ]  # fmt: skip
-        rewards_list = rewards.tolist()
-        for i in range(self.num_envs):
-            self._returns[i] += rewards_list[i]
-            self._lengths[i] += 1
+        self._returns += rewards
+        self._lengths += 1
         if np.count_nonzero(dones):
             final_obs, _ = venv._reset_done(dones, obs)
             for i in np.flatnonzero(dones):
                 d = infos[i]
                 d["terminal_observation"] = final_obs[i]
                 d["TimeLimit.truncated"] = bool(r.truncated[i] and not r.terminated[i])
-                d["episode"] = {"r": round(self._returns[i], 6), "l": self._lengths[i],
+                d["episode"] = {"r": round(float(self._returns[i]), 6),
+                                "l": int(self._lengths[i]),
                                 "t": round(time.time() - self._start, 6)}  # fmt: skip
                 self._returns[i], self._lengths[i] = 0.0, 0
         return obs, rewards.astype(np.float32), dones, infos
