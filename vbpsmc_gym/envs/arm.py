@@ -485,7 +485,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                 self.model)  # fmt: skip
 
     def _bind_if_stale(self) -> None:
-        """Re-bind if the servo, its arrays, the force bounds, the record or ``data`` changed."""
+        """Re-bind if the servo or its arrays, the force bounds, the record or data changed.
+
+        ``data`` and ``model`` both count: the row holds their addresses (and, with
+        ``skip_parked_collisions``, the address of the model's flags).
+        """
         servo, (state, out, params, fcfg, record, data, model) = self.servo, self._bound
         if (
             servo.state is not state
