@@ -266,6 +266,12 @@ def after_step2(sensordata, sensor_adr, stats, rec, row):  # pragma: no cover - 
 
 
 @njit(cache=True, inline="always")
+def set_flag(flags, bit, value):  # pragma: no cover - compiled
+    """``bit`` of ``flags[0]`` (the model's ``opt.disableflags``) set to ``value`` (0 or bit)."""
+    flags[0] = (flags[0] & ~bit) | value
+
+
+@njit(cache=True, inline="always")
 def switch_collisions(flags, bit, own, mocap, home):  # pragma: no cover - compiled
     """Collision detection off (``bit`` set in ``flags[0]``) while the obstacle is parked.
 
@@ -275,7 +281,7 @@ def switch_collisions(flags, bit, own, mocap, home):  # pragma: no cover - compi
     contacts of the step's first tick come from the last ``mj_step1``, as without the switch.
     """
     parked = mocap[0] == home[0] and mocap[1] == home[1] and mocap[2] == home[2]
-    flags[0] = (flags[0] & ~bit) | (bit if parked else own)
+    set_flag(flags, bit, bit if parked else own)
 
 
 @njit(cache=True, inline="always")
@@ -296,7 +302,7 @@ def switch_constraints(flags, contact_bit, bit, own, qpos, idx, limits):  # prag
         q = qpos[idx[1 + nj + i]]
         if q - limits[0, i] < limits[2, i] or limits[1, i] - q < limits[2, i]:
             free = False
-    flags[0] = (flags[0] & ~bit) | (bit if free else own)
+    set_flag(flags, bit, bit if free else own)
 
 
 @njit(cache=True, inline="always")
@@ -389,7 +395,7 @@ def run_substeps(  # pragma: no cover - compiled
         cons, constraint_bit, constraint_own, limits,
     )  # fmt: skip
     if cons:  # between steps the model's flags are its own (mj_forward sees every constraint)
-        flags[0] = (flags[0] & ~constraint_bit) | constraint_own
+        set_flag(flags, constraint_bit, constraint_own)
     finish(st, prm, proxy, xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low,
            obs_high, jacp, obs, stats, counts)  # fmt: skip
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import itertools
 import math
 import warnings
@@ -621,20 +622,6 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             self._switch_collisions()
         mujoco.mj_forward(self.model, d)
 
-    def _switch_constraints(self, free: bool) -> None:
-        """The constraint stage off if ``free`` and MuJoCo would make no constraint now.
-
-        Else the bit is the model's own. ``_kernels.switch_constraints`` in Python.
-        """
-        m, bit = self.model, self._constraint_bit
-        flags = m.opt.disableflags
-        if free and flags & self._contact_bit:
-            q, (low, high, margin) = self.data.qpos[self._qadr], self._limits
-            free = not np.any((q - low < margin) | (high - q < margin))
-        else:
-            free = False
-        m.opt.disableflags = (flags & ~bit) | (bit if free else self._constraint_own)
-
     @property
     def obstacle_placed(self) -> bool:
         """Whether the obstacle is in the arm's reach (its ``mocap_pos`` is not the parked one)."""
@@ -897,8 +884,13 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         record, noisy = bool(c[kern.C_RECORD]), bool(c[kern.C_NOISY])
         rec = self._rec if record else self._no_rec
         stats = self._stats
-        if c[kern.C_FLAGS]:  # as the compiled step
-            self._switch_collisions()
+        # The compiled step's switches of the model's flags (C_CONS only where C_FLAGS is set).
+        cbit, cown, xbit, xown = (np.int32(c[k]) for k in (kern.C_CBIT, kern.C_COWN,
+                                                           kern.C_XBIT, kern.C_XOWN))  # fmt: skip
+        if c[kern.C_FLAGS]:
+            address = int(c[kern.C_FLAGS])
+            flags = np.ctypeslib.as_array((ctypes.c_int32 * 1).from_address(address))
+            kern.switch_collisions(flags, cbit, cown, self._obstacle_pos, self._obstacle_home)
         stats[:] = 0.0
         kern.apply_action(self._act_in, self._action, self._command, self._fcfg, stats, 2)
         for i in range(self.n_substeps):
@@ -911,14 +903,14 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             mujoco.mj_step2(m, d)
             kern.after_step2(self._sensordata, self._sensor_adr, stats, rec, row)
             if c[kern.C_CONS]:
-                self._switch_constraints(free=True)
+                kern.switch_constraints(flags, cbit, xbit, xown, qpos, self._idx, self._limits)
             mujoco.mj_step1(m, d)
             stats[kern.N_DONE] = i + 1
             if kern.diverged(self._warning_number, self._warning_ids, c[kern.C_WARN0]):
                 stats[kern.UNSTABLE] = 1.0
                 break
         if c[kern.C_CONS]:
-            self._switch_constraints(free=False)
+            kern.set_flag(flags, xbit, xown)
         space = self.observation_space
         kern.finish(st, prm, self._proxy, xpos, xanchor, xaxis, qpos, qvel, self._idx, self._goal,
                     self._action, space.low, space.high, self._jacp, self._obs, stats,
