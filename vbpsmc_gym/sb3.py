@@ -83,7 +83,7 @@ class SB3VecEnv(VecEnv):
         ``info`` is not needed here).
         """
         venv = self.venv
-        r = venv._advance(self._actions, fresh=False)  # what SB3 keeps is copied below
+        r = venv._advance(self._actions)
         obs, rewards = r.obs, r.rewards
         dones = r.terminated | r.truncated
         # One list per entry (_FLOAT_KEYS, _FLAG_KEYS, then the violations), one item per arm:

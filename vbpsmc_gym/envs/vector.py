@@ -285,11 +285,6 @@ class VBPSMCArmVectorEnv(VectorEnv):
         self.dt = e0.dt
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        self._pending = False  # whether any arm is due for a NEXT_STEP autoreset
-        # The mask when none is (writeable, as every mask passed: numba compiles its kernels
-        # once per kind of array).
-        self._all_active = np.ones(self.num_envs, dtype=bool)
-        self._buffers: tuple[np.ndarray, ...] | None = None  # see _advance(fresh=False)
         self._noise = np.zeros((self.num_envs, e0.n_substeps, 2))
         # The arms' per-step arrays and context rows become rows of batched arrays, so that the
         # vector env reads and writes them without gathering (the single env updates them in
@@ -354,41 +349,22 @@ class VBPSMCArmVectorEnv(VectorEnv):
             obs[i], info = self._reset_env(i, s, options)
             infos = self._add_info(infos, info, i)
         self._autoreset[:] = False
-        self._pending = False
         self._check_uniform()
         return obs, infos
 
-    def _outputs(self, fresh: bool) -> tuple[np.ndarray, ...]:
-        """The compiled step's output arrays: new ones, or the same ones at every call."""
-        if not fresh and self._buffers is not None:
-            return self._buffers
-        n = self.num_envs
-        out = (np.empty(n), np.empty(n, np.bool_), np.empty(n, np.bool_),
-               np.empty((len(FLOAT_INFO), n)), np.empty((kern.N_COUNTS, n), np.int64),
-               np.empty((len(FLAG_INFO), n), np.bool_), np.empty((4, n, 2)))  # fmt: skip
-        if not fresh:
-            self._buffers = out
-        return out
-
-    def _advance(self, actions: np.ndarray, fresh: bool = True) -> _Advance:
-        """Reset the arms due for a NEXT_STEP autoreset, step the others; no ``info`` yet.
-
-        ``fresh``: new output arrays (the infos of :meth:`step` are rows of them); ``False``
-        reuses one set, overwritten by the next call (for callers that copy what they keep,
-        as the SB3 adapter).
-        """
+    def _advance(self, actions: np.ndarray) -> _Advance:
+        """Reset the arms due for a NEXT_STEP autoreset, step the others; no ``info`` yet."""
         actions = np.asarray(actions)
         if actions.dtype.kind not in "fiub":  # as the single env: other kinds through float64
             actions = np.asarray(actions, dtype=np.float64)
         if actions.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
+        stepping = ~self._autoreset
         reset_infos: dict[int, dict[str, Any]] = {}
-        if self._pending:
-            stepping = ~self._autoreset
+        # np.count_nonzero: ndarray.any() goes through Python and costs ~1 us a call here.
+        if np.count_nonzero(self._autoreset):
             for i in np.flatnonzero(self._autoreset):
                 _, reset_infos[i] = self._reset_env(int(i), None, None)  # obs: its row of _obs
-        else:  # (SAME_STEP never has arms pending)
-            stepping = self._all_active
         envs = self.envs
         if any(map(_NEEDS_RESET, envs)):  # an env that diverged and was not reset
             raise RuntimeError("call reset() before step()")
@@ -413,7 +389,12 @@ class VBPSMCArmVectorEnv(VectorEnv):
         t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
         # Every arm's physics and servo, its rewards and info entries: one compiled call. For the
         # arms reset instead every entry is 0 (and masked out of the info, as in SyncVectorEnv).
-        rewards, terminated, truncated, fl, ints, flags, vec = self._outputs(fresh)
+        n = self.num_envs
+        rewards, terminated, truncated = np.empty(n), np.empty(n, np.bool_), np.empty(n, np.bool_)
+        fl = np.empty((len(FLOAT_INFO), n))
+        ints = np.empty((kern.N_COUNTS, n), np.int64)
+        flags = np.empty((len(FLAG_INFO), n), np.bool_)
+        vec = np.empty((4, n, 2))
         step_batch(
             stepping, self._table, self._threads, self._stats, self._counts, e0.dist_weight,
             e0.action_rate_weight, self._elapsed, self.max_episode_steps, e0.goal_tolerance,
@@ -494,7 +475,6 @@ class VBPSMCArmVectorEnv(VectorEnv):
                      "final_info": infos, "_final_info": done.copy()}  # fmt: skip
         elif self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
             self._autoreset = done
-            self._pending = bool(np.count_nonzero(done))
         return obs, r.rewards, r.terminated, r.truncated, infos
 
     def _substeps(self, t0: np.ndarray | None, mask: np.ndarray) -> dict[str, Any]:
