@@ -80,7 +80,8 @@ class Args:
     1.5x faster and changes no result (vbpsmc_gym.set_mujoco_timers)."""
     skip_parked_collisions: bool = True
     """Skip MuJoCo's collision detection while the obstacle is parked out of reach (the env's
-    skip_parked_collisions): the same simulation bit for bit, ~20% less physics per step."""
+    skip_parked_collisions, which also skips the constraint stage while no joint is at a limit):
+    the same simulation bit for bit, ~30% less physics per step."""
     vec_env: str = "native"
     """native (vbpsmc-gym's vector env: all arms in one compiled, multithreaded call), dummy
     (SB3's DummyVecEnv: envs one after the other in this process) or subproc (one process per
