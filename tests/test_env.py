@@ -845,6 +845,80 @@ def test_render_rgb_array() -> None:
     env.close()
 
 
+def _headless(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A Linux machine without X11 or Wayland, whatever this one has."""
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+
+
+def test_human_rendering_without_a_display_raises(monkeypatch: pytest.MonkeyPatch) -> None:
+    # MuJoCo's viewer ends the process where it finds no display ("could not initialize
+    # GLFW"); the env refuses first, when it is made. Should it not, the test fails on the
+    # launch instead of ending pytest's process.
+    import mujoco.viewer
+
+    def launch_passive(*args: Any, **kwargs: Any) -> None:
+        raise AssertionError("MuJoCo's viewer was launched without a display")
+
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", launch_passive)
+    _headless(monkeypatch)
+    with pytest.raises(RuntimeError, match="needs a display"):
+        gym.make(ENV_ID, render_mode="human")
+    # Gymnasium's checker makes the env in every declared render mode: it gets the same error
+    # (and passes with skip_render_check=True, test_passes_gymnasium_and_sb3_env_checkers).
+    from gymnasium.utils.env_checker import check_env
+
+    with pytest.raises(RuntimeError, match="needs a display"):
+        check_env(gym.make(ENV_ID).unwrapped)
+    # A display that went away after the env was made: refused at the viewer's launch.
+    monkeypatch.setenv("DISPLAY", ":0")
+    env = gym.make(ENV_ID, render_mode="human").unwrapped
+    monkeypatch.delenv("DISPLAY")
+    with pytest.raises(RuntimeError, match="needs a display"):
+        env.reset(seed=0)  # renders the first frame
+    assert env._viewer is None
+    env.close()
+
+
+@pytest.mark.parametrize(
+    ("platform", "variables", "expected"),
+    [
+        ("linux", {}, False),
+        ("linux", {"DISPLAY": ":0"}, True),
+        ("linux", {"WAYLAND_DISPLAY": "wayland-0"}, True),
+        ("linux", {"DISPLAY": ""}, False),
+        ("darwin", {}, True),  # no DISPLAY on macOS, yet windows open
+        ("win32", {}, True),
+    ],
+)
+def test_has_display(
+    monkeypatch: pytest.MonkeyPatch, platform: str, variables: dict[str, str], expected: bool
+) -> None:
+    _headless(monkeypatch)
+    monkeypatch.setattr(sys, "platform", platform)
+    for name, value in variables.items():
+        monkeypatch.setenv(name, value)
+    assert vbpsmc_gym.has_display() is expected
+
+
+@pytest.mark.parametrize(
+    ("variables", "expected"),
+    [({}, "egl"), ({"DISPLAY": ":0"}, None), ({"MUJOCO_GL": "osmesa"}, "osmesa")],
+)
+def test_importing_the_package_picks_egl_only_without_a_display(
+    variables: dict[str, str], expected: str | None
+) -> None:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY",
+                                                          "MUJOCO_GL")}  # fmt: skip
+    code = "import os, vbpsmc_gym; print(os.environ.get('MUJOCO_GL'))"
+    out = subprocess.run(
+        [sys.executable, "-c", code], env={**env, **variables}, capture_output=True, text=True,
+        check=True,
+    ).stdout.strip()  # fmt: skip
+    assert out == str(expected)
+
+
 # ------------------------------------------------------------------------------------- PPO
 @pytest.mark.slow
 def test_ppo_learns_without_error() -> None:

@@ -7,12 +7,26 @@ works without the import.
 from __future__ import annotations
 
 import os
-
-# Headless rendering by default; MuJoCo reads MUJOCO_GL when it is first imported.
-if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-    os.environ["MUJOCO_GL"] = "egl"
+import sys
 
 from gymnasium.envs.registration import register, registry
+
+
+def has_display() -> bool:
+    """Whether a window can open here: on macOS and Windows always, elsewhere with X11 or Wayland.
+
+    ``render_mode="human"`` needs one (MuJoCo's viewer ends the process when it finds none);
+    without one the package renders through EGL.
+    """
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+# Headless rendering by default; MuJoCo reads MUJOCO_GL when it is first imported (gymnasium's
+# registration does not import it).
+if "MUJOCO_GL" not in os.environ and not has_display():
+    os.environ["MUJOCO_GL"] = "egl"
 
 __version__ = "0.1.0"
 
@@ -39,4 +53,4 @@ def set_mujoco_timers(enabled: bool) -> bool:
     return switch(enabled)
 
 
-__all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "__version__", "set_mujoco_timers"]
+__all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "__version__", "has_display", "set_mujoco_timers"]

@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from vbpsmc_gym import has_display
 from vbpsmc_gym.assets import model_path
 from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs import _mjcall
@@ -36,6 +37,20 @@ _WARNINGS = [
     int(mujoco.mjtWarning.mjWARN_BADQACC),
     int(mujoco.mjtWarning.mjWARN_BADCTRL),
 ]
+
+
+def _check_display() -> None:
+    """Raise where ``render_mode="human"`` cannot open a window.
+
+    MuJoCo's viewer does not raise there: it prints "could not initialize GLFW" and ends the
+    process, which would take every unsaved result with it.
+    """
+    if not has_display():
+        raise RuntimeError(
+            'render_mode="human" needs a display, and neither DISPLAY nor WAYLAND_DISPLAY is set '
+            '(MuJoCo\'s viewer would end the process); render_mode="rgb_array" works headless '
+            "(MUJOCO_GL=egl)"
+        )
 
 
 class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -126,7 +141,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
       ``ee_pos`` [m], ``ee_vel`` [m/s], ``command``, ``proxy``, ``force`` (servo space units),
       ``torque`` [N m] (delivered, after the motors' limits) and ``contact_force`` [N] (net
       force on the obstacle, from the model's contact sensor).
-    - ``render_mode``: ``"rgb_array"`` (headless with ``MUJOCO_GL=egl``) or ``"human"``;
+    - ``render_mode``: ``"rgb_array"`` (headless with ``MUJOCO_GL=egl``) or ``"human"``
+      (MuJoCo's viewer; ``RuntimeError`` without a display, see :func:`vbpsmc_gym.has_display`);
       ``width``/``height`` of the frames.
     - ``model_file``: path of an alternative MJCF model with the same names.
     - ``skip_parked_collisions``: turn MuJoCo's collision detection off (``mjDSBL_CONTACT`` in
@@ -171,6 +187,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"render_mode must be one of {self.metadata['render_modes']} or None, "
                 f"got {render_mode!r}"
             )
+        if render_mode == "human":
+            _check_display()
         for name, value in (
             ("speed_limit", speed_limit),
             ("goal_tolerance", goal_tolerance),
@@ -931,6 +949,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             self._renderer.update_scene(self.data, camera="top")
             return self._renderer.render()
         if self._viewer is None:  # pragma: no cover - needs a display
+            _check_display()  # again: DISPLAY may have gone since the env was made
             from mujoco import viewer
 
             self._viewer = viewer.launch_passive(self.model, self.data)
