@@ -279,6 +279,44 @@ def test_servo_T_must_equal_timestep() -> None:
         gym.make(ENV_ID, servo=VBPSMC(T=0.002))
 
 
+def test_a_timestep_changed_after_make_stops_the_env() -> None:
+    # The servo's T and the substeps per step were made for the model's timestep: a change
+    # afterwards raises at the next step or reset, before anything moves or any randomness is
+    # drawn; put back, the env goes on exactly as one that was never touched.
+    ref, env = (gym.make(ENV_ID).unwrapped for _ in range(2))
+    action = np.array([0.3, -0.2])
+    for e in (ref, env):
+        e.reset(seed=3)
+        e.sensor_noise = 1e-4  # the encoders' noise: drawn from np_random at every step
+        e.step(action)
+    env.model.opt.timestep = 0.002
+    qpos, rng = env.data.qpos.copy(), env.np_random.bit_generator.state
+    with pytest.raises(ValueError, match=r"timestep is 0\.002, but the env was made for 0\.001"):
+        env.step(action)
+    with pytest.raises(ValueError, match="timestep"):
+        env.reset(seed=4)
+    np.testing.assert_array_equal(env.data.qpos, qpos)
+    assert env.np_random.bit_generator.state == rng
+    env.model.opt.timestep = 0.001
+    for _ in range(3):
+        assert_same(env.step(action), ref.step(action))
+
+
+def test_a_servo_or_model_of_another_timestep_assigned_directly_is_refused() -> None:
+    env = gym.make(ENV_ID).unwrapped
+    env.reset(seed=0)
+    env.servo = PID(T=0.002)  # past set_servo's check
+    with pytest.raises(ValueError, match=r"servo T=0\.002 must equal"):
+        env.step(np.zeros(2))
+    env = gym.make(ENV_ID).unwrapped
+    env.reset(seed=0)
+    model = mujoco.MjModel.from_xml_path(str(vbpsmc_gym.assets.model_path()))
+    model.opt.timestep = 0.0005
+    env.model, env.data = model, mujoco.MjData(model)
+    with pytest.raises(ValueError, match=r"timestep is 0\.0005"):
+        env.step(np.zeros(2))
+
+
 def test_unknown_servo_name_lists_valid_names() -> None:
     with pytest.raises(ValueError) as err:
         gym.make(ENV_ID, servo="lqr")

@@ -111,6 +111,26 @@ def test_metadata_spaces_and_errors() -> None:
         VBPSMCArmVectorEnv(2, render_mode="depth")
 
 
+def test_an_arms_timestep_changed_after_make_stops_the_vector_env() -> None:
+    # As the single env (test_env.py): raised before any arm moves; put back, the same steps
+    # as a vector env that was never touched.
+    ref, envs = (gym.make_vec("VBPSMCArm-v0", num_envs=3) for _ in range(2))
+    actions = np.tile([0.3, -0.2], (3, 1))
+    for e in (ref, envs):
+        e.reset(seed=5)
+        e.step(actions)
+    arm = envs.unwrapped.envs[1]
+    arm.model.opt.timestep = 0.0005
+    qpos = [env.data.qpos.copy() for env in envs.unwrapped.envs]
+    with pytest.raises(ValueError, match=r"timestep is 0\.0005"):
+        envs.step(actions)
+    for env, q in zip(envs.unwrapped.envs, qpos, strict=True):
+        np.testing.assert_array_equal(env.data.qpos, q)
+    arm.model.opt.timestep = 0.001
+    for _ in range(3):
+        assert_same(envs.step(actions), ref.step(actions))
+
+
 def test_rgb_array_frames_equal_sync_vector_env() -> None:
     """``render()``: one frame per arm, the same pixels as ``SyncVectorEnv``'s (EGL)."""
     kwargs = {"num_envs": 2, "render_mode": "rgb_array", "width": 64, "height": 48}

@@ -222,6 +222,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         self.n_substeps = int(n_sub)
         self.dt = self.n_substeps * timestep  # policy period [s]
+        self._tick = timestep  # what the servo's T and n_substeps were made for
 
         self._lookup_ids()
         self._skip_parked = bool(skip_parked_collisions)
@@ -286,11 +287,12 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     # Attributes that point into MjData's memory (or hold addresses, or a renderer): not
     # copied or pickled, but derived again from the copy's own arrays (_attach).
     _DERIVED = ("_views", "_warning_number", "_sensordata", "_obstacle_pos", "_viewed", "_ctx",
-                "_bound", "_held", "_obs_ee", "_renderer", "_viewer")  # fmt: skip
+                "_bound", "_held", "_obs_ee", "_renderer", "_viewer", "_opt")  # fmt: skip
 
     def _attach(self) -> None:
         """Derive the views into ``data`` and a fresh context row (at creation and unpickling)."""
         self._attach_views()
+        self._opt = self.model.opt  # for check_timestep(): 0.1 us a read, model.opt 0.4 us
         # The context row of the compiled step (_kernels.C_*): the addresses of the arrays
         # above, the servo's and MuJoCo's. _bind() writes it; step() re-binds whenever the
         # servo's arrays, the force configuration or record_substeps changed.
@@ -521,6 +523,26 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         ):
             self._bind()
 
+    def check_timestep(self) -> None:
+        """Raise ``ValueError`` where the model's timestep is not the one the env was made for.
+
+        The servo's sampling period ``T`` (it runs once per physics tick) and the substeps per
+        env step (``dt``) follow from ``model.opt.timestep`` when the env is made. ``reset`` and
+        ``step`` call this first, so a timestep changed afterwards (``model.opt.timestep = ...``,
+        another ``env.model``, a servo assigned directly) stops the env instead of running it
+        with the wrong ``T`` and ``dt``; putting the timestep back lets it go on.
+        """
+        timestep = self._opt.timestep
+        if timestep != self._tick:
+            raise ValueError(
+                f"model.opt.timestep is {timestep}, but the env was made for {self._tick} "
+                f"(the servo's T, {self.n_substeps} substeps per step of {self.dt} s); make a "
+                "new env for another timestep"
+            )
+        T = self.servo.config.T
+        if not math.isclose(T, timestep, rel_tol=1e-12):
+            raise ValueError(f"servo T={T} must equal the model timestep {timestep}")
+
     def _bind(self) -> None:
         """Write the addresses, scalars and shapes of this env's step into its context row.
 
@@ -529,6 +551,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         row never points at freed memory.
         """
         m, d, servo, c = self.model, self.data, self.servo, self._ctx
+        self._opt = m.opt  # env.model may have been replaced
+        self.check_timestep()
         if d is not self._viewed:  # data was replaced: view the new one
             self._attach_views()
         rec = self._rec if self.record_substeps else self._no_rec
@@ -774,6 +798,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode: arm near ``home`` at rest, servo holding still, new goal."""
+        self.check_timestep()  # before anything changes
         super().reset(seed=seed)
         options = options or {}
         m, d = self.model, self.data
@@ -825,6 +850,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         """Hold the command given by ``action`` for ``n_substeps`` servo ticks."""
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
+        if self._opt.timestep != self._tick:  # inlined check_timestep(): every step
+            self.check_timestep()
         if type(action) is not np.ndarray or action.dtype.kind != "f":
             action = np.asarray(action, dtype=np.float64)
         if action.shape != (2,):

@@ -359,13 +359,16 @@ class VBPSMCArmVectorEnv(VectorEnv):
             actions = np.asarray(actions, dtype=np.float64)
         if actions.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
+        envs = self.envs
+        for env in envs:  # each arm's check_timestep(), inlined as in its step()
+            if env._opt.timestep != env._tick:
+                env.check_timestep()
         stepping = ~self._autoreset
         reset_infos: dict[int, dict[str, Any]] = {}
         # np.count_nonzero: ndarray.any() goes through Python and costs ~1 us a call here.
         if np.count_nonzero(self._autoreset):
             for i in np.flatnonzero(self._autoreset):
                 _, reset_infos[i] = self._reset_env(int(i), None, None)  # obs: its row of _obs
-        envs = self.envs
         if any(map(_NEEDS_RESET, envs)):  # an env that diverged and was not reset
             raise RuntimeError("call reset() before step()")
 
