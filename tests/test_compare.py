@@ -365,6 +365,11 @@ def test_parse_args_defaults_and_values(tmp_path: Path) -> None:
         ["--episodes", "0"],
         ["--faults", "nope"],
         ["--servos", "lqr"],
+        ["--speed-limit", "nan"],
+        ["--speed-limit", "0"],
+        ["--speed-limit", "-0.1"],
+        ["--speed-limit", "inf"],
+        ["--workers", "0"],
     ],
 )
 def test_parse_args_rejects(argv: list[str], capsys: pytest.CaptureFixture) -> None:

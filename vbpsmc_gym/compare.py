@@ -525,6 +525,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if args.seeds < 1 or args.episodes < 1:
         p.error("--seeds and --episodes must be at least 1")
+    if not (math.isfinite(args.speed_limit) and args.speed_limit > 0):
+        p.error(f"--speed-limit must be positive and finite, got {args.speed_limit}")
+    if args.workers < 1:
+        p.error("--workers must be at least 1")
     if args.policy not in POLICIES and not Path(args.policy).is_file():
         p.error(f"--policy must be one of {POLICIES} or an existing SB3 zip")
     return args
