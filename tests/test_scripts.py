@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from vbpsmc_gym import bench, demo
 
 
@@ -34,6 +36,17 @@ def test_demo_rollout_reports_the_servos_bounds() -> None:
     r = demo.step_rollout("vbpsmc", seconds=1.0)
     assert r["peak_force"] <= 80.0 and 0.25 <= r["peak_speed"] < 0.4
     assert demo.step_rollout("pid", seconds=1.0)["peak_force"] > 80.0
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--steps", "0"], ["--repeats", "0"], ["--substeps", "20", "0"], ["--num-envs", "0"],
+     ["--servos", "lqr"], ["--spaces", "cartesian"]],
+)  # fmt: skip
+def test_bench_rejects_bad_arguments(argv: list[str], capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as exc:
+        bench.main(argv)  # before any timing
+    assert exc.value.code == 2 and "error" in capsys.readouterr().err
 
 
 def test_the_benchs_episodes_replay_the_env_through_its_resets() -> None:

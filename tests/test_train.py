@@ -157,7 +157,21 @@ def _ppo_module():
 
 @pytest.mark.parametrize(
     "argv",
-    [["--eval-envs", "0"], ["--eval-envs", "-2"], ["--servo", "lqr"], ["--vec-env", "ray"]],
+    [
+        ["--eval-envs", "0"],
+        ["--eval-envs", "-2"],
+        ["--servo", "lqr"],
+        ["--vec-env", "ray"],
+        ["--space", "cartesian"],
+        ["--n-envs", "0"],  # not the hyperparameter file's 8
+        ["--total-timesteps", "-5"],
+        ["--total-timesteps", "0"],
+        ["--eval-freq", "0"],  # not an evaluation at every step
+        ["--eval-episodes", "0"],
+        ["--checkpoint-freq", "-1"],
+        ["--env-kwargs", "[1]"],
+        ["--env-kwargs", '"speed_limit"'],
+    ],
 )
 def test_ppo_rejects_bad_arguments(argv: list[str], capsys) -> None:
     with pytest.raises(SystemExit):

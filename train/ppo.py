@@ -36,6 +36,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
 
 import vbpsmc_gym  # registers VBPSMCArm-v0
+from vbpsmc_gym.envs.arm import SPACES
 from vbpsmc_gym.sb3 import make_sb3_vec_env
 from vbpsmc_gym.servos import SERVOS
 
@@ -120,8 +121,19 @@ def parse_args(argv: list[str] | None = None) -> Args:
         parser.error(f"--servo must be one of {list(SERVOS)}")
     if args.vec_env not in ("dummy", "subproc", "native"):
         parser.error("--vec-env must be dummy, subproc or native")
-    if args.eval_envs is not None and args.eval_envs < 1:
-        parser.error("--eval-envs must be a positive integer")
+    if args.space not in SPACES:
+        parser.error(f"--space must be one of {list(SPACES)}")
+    # Each count must be positive: 0 would silently fall back to the hyperparameter file's
+    # value (n_envs, total_timesteps) or evaluate/checkpoint at every step (the frequencies).
+    for name in ("n_envs", "total_timesteps", "eval_envs"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            parser.error(f"--{name.replace('_', '-')} must be a positive integer")
+    for name in ("eval_freq", "eval_episodes", "checkpoint_freq"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be a positive integer")
+    if not isinstance(args.env_kwargs, dict):
+        parser.error("--env-kwargs must be a JSON object, e.g. '{\"speed_limit\": 0.4}'")
     return args
 
 

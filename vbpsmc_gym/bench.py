@@ -46,6 +46,8 @@ from mujoco import rollout
 from vbpsmc_gym import MAX_EPISODE_STEPS as EPISODE
 from vbpsmc_gym import set_mujoco_timers  # (the import registers the env)
 from vbpsmc_gym.envs import VBPSMCArmEnv
+from vbpsmc_gym.envs.arm import SPACES
+from vbpsmc_gym.servos import SERVOS
 
 STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -301,12 +303,20 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2000, help="env steps per timing block")
     parser.add_argument("--repeats", type=int, default=7, help="timing rounds (best is kept)")
-    parser.add_argument("--servos", nargs="+", default=["vbpsmc", "psmc", "pid"])
-    parser.add_argument("--spaces", nargs="+", default=["task", "joint"])
+    parser.add_argument(
+        "--servos", nargs="+", default=["vbpsmc", "psmc", "pid"], choices=list(SERVOS)
+    )
+    parser.add_argument("--spaces", nargs="+", default=["task", "joint"], choices=list(SPACES))
     parser.add_argument("--substeps", nargs="+", type=int, default=[10, 20, 50])
     parser.add_argument("--num-envs", nargs="+", type=int, default=[1, 4, 16, 64])
     parser.add_argument("--json", type=Path, default=None, help="write the results here")
     args = parser.parse_args(argv)
+    for name in ("steps", "repeats"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name} must be a positive integer")
+    for name in ("substeps", "num_envs"):
+        if min(getattr(args, name)) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be positive integers")
 
     rows = []
     print(f"{'servo':8} {'space':6} {'env':>5} {'env.step':>9} {'mj_step x20':>11} {'ratio':>6}"
