@@ -53,6 +53,12 @@ def _check_display() -> None:
         )
 
 
+def _check_servo_T(servo: Servo, timestep: float) -> None:
+    """Raise ``ValueError`` unless the servo's sampling period is the model's timestep."""
+    if not math.isclose(servo.config.T, timestep, rel_tol=1e-12):
+        raise ValueError(f"servo T={servo.config.T} must equal the model timestep {timestep}")
+
+
 class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     """Reach a goal with a two-link planar arm whose position servo is PID, PSMC or VB-PSMC.
 
@@ -454,9 +460,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(
                 f"servo must be one of {list(SERVOS)} or a Servo instance, got {servo!r}"
             )
-        timestep = self.model.opt.timestep
-        if not math.isclose(new.config.T, timestep, rel_tol=1e-12):
-            raise ValueError(f"servo T={new.config.T} must equal the model timestep {timestep}")
+        _check_servo_T(new, self.model.opt.timestep)
         if new.config.n not in (None, 2):
             raise ValueError(f"servo gains are for {new.config.n} coordinates; the arm has 2")
         self.servo = new
@@ -539,9 +543,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"(the servo's T, {self.n_substeps} substeps per step of {self.dt} s); make a "
                 "new env for another timestep"
             )
-        T = self.servo.config.T
-        if not math.isclose(T, timestep, rel_tol=1e-12):
-            raise ValueError(f"servo T={T} must equal the model timestep {timestep}")
+        _check_servo_T(self.servo, timestep)
 
     def _bind(self) -> None:
         """Write the addresses, scalars and shapes of this env's step into its context row.
@@ -672,13 +674,19 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     def _switch_collisions(self) -> None:
         """Collision detection off while the obstacle is parked, else as the model has it.
 
-        For ``skip_parked_collisions``; the other flags stay as they are. The compiled step does
-        the same at every step (``_kernels.switch_collisions``), so that a ``mocap_pos`` written
-        directly counts too.
+        For ``skip_parked_collisions``; the other flags stay as they are. The compiled step's own
+        switch (``_kernels.switch_collisions``, which it runs at every step so that a
+        ``mocap_pos`` written directly counts too), on a copy of the model's flags.
         """
-        bit, flags = self._contact_bit, self.model.opt.disableflags
-        parked = not self.obstacle_placed  # nothing can collide with it: skip the search
-        self.model.opt.disableflags = (flags & ~bit) | (bit if parked else self._contact_own)
+        flags = np.array([self.model.opt.disableflags], dtype=np.int32)
+        kern.switch_collisions(
+            flags,
+            np.int32(self._contact_bit),
+            np.int32(self._contact_own),
+            self.data.mocap_pos[self._obstacle_mocap],
+            self._obstacle_home,
+        )
+        self.model.opt.disableflags = int(flags[0])
 
     @property
     def skip_parked_collisions(self) -> bool:
