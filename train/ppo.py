@@ -125,12 +125,11 @@ def parse_args(argv: list[str] | None = None) -> Args:
         parser.error(f"--space must be one of {list(SPACES)}")
     # Each count must be positive: 0 would silently fall back to the hyperparameter file's
     # value (n_envs, total_timesteps) or evaluate/checkpoint at every step (the frequencies).
-    for name in ("n_envs", "total_timesteps", "eval_envs"):
+    counts = ("n_envs", "total_timesteps", "eval_envs", "eval_freq", "eval_episodes",
+              "checkpoint_freq")  # fmt: skip
+    for name in counts:  # None (the first three): their defaults
         value = getattr(args, name)
         if value is not None and value < 1:
-            parser.error(f"--{name.replace('_', '-')} must be a positive integer")
-    for name in ("eval_freq", "eval_episodes", "checkpoint_freq"):
-        if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be a positive integer")
     if not isinstance(args.env_kwargs, dict):
         parser.error("--env-kwargs must be a JSON object, e.g. '{\"speed_limit\": 0.4}'")
