@@ -334,8 +334,8 @@ def main(argv: list[str] | None = None) -> None:
                     f"{r['raw_same_trajectory_us']:8.1f}us {r['ratio_same_trajectory']:6.2f}"
                 )
     print(
-        "raw = VBPSMCArmEnv.step; reset = the same, reset every 200 steps (as the time limit "
-        "does); make = gym.make(...)\nwith Gymnasium's TimeLimit, OrderEnforcing and "
+        f"raw = VBPSMCArmEnv.step; reset = the same, reset every {EPISODE} steps (as the time "
+        "limit does); make = gym.make(...)\nwith Gymnasium's TimeLimit, OrderEnforcing and "
         "PassiveEnvChecker wrappers.\nmj_step x20: from the home keyframe; "
         "same traj.: mujoco.rollout replaying the env's own trajectory (its torques)."
     )
