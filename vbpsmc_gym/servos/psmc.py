@@ -41,9 +41,11 @@ def psmc_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
 class PSMC(Servo):
     """Proxy-based sliding mode control, eq. (29) (Kikuuwe et al., linear sliding manifold).
 
-    Behaves exactly like PID (34) while ``||f*|| <= F`` and recovers from large errors along
-    the first-order manifold ``p_d - p_s + H (v_d - v_s) = 0`` (time constant ``H``) with
-    ``||f|| <= F``. ``F = inf`` tends to PID, eq. (33).
+    While ``||f*|| <= F`` it is PID (34) plus the transient ``C_0 (H / (H + T))^(k - k_0)`` of
+    eqs. (32)-(33), which decays with time constant ~``H`` (zero after ``reset(p)`` with
+    ``p_d`` omitted or equal to ``p``). It recovers from large errors along the first-order
+    manifold ``p_d - p_s + H (v_d - v_s) = 0`` (time constant ``H``) with ``||f|| <= F``.
+    ``F = inf`` gives eqs. (30)-(33), PID as ``k -> inf``.
 
     Args:
         K, B, L, T: PID gains and sampling interval, see :class:`~vbpsmc_gym.servos.PID`.

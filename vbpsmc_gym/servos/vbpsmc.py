@@ -46,8 +46,9 @@ class VBPSMC(Servo):
     """Velocity-bounding proxy-based sliding mode control, eq. (28).
 
     An extension of PID (34) with a force bound ``F``, a velocity bound ``V`` on the proxy and an
-    overdamped recovery with time constant ``H``; analytically equal to PID while
-    ``||u*|| <= V`` and ``||f*|| <= F``, and to PSMC (29) while ``||u*|| <= V``.
+    overdamped recovery with time constant ``H``. Equal to PSMC (29) while ``||u*|| <= V``, and
+    so, while also ``||f*|| <= F``, to PID (34) up to the decaying transient of eqs. (32)-(33)
+    (the paper's "analytically equivalent to PID").
 
     Args:
         K, B, L, T: PID gains and sampling interval, see :class:`~vbpsmc_gym.servos.PID`.
