@@ -6,6 +6,10 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# PyTorch's CPU-only index: PyPI's Linux torch wheel depends on several GB of CUDA libraries.
+# One retry: where the index cannot be reached, pip falls back to its other sources (a local
+# wheel, a mirror) within a second instead of retrying for a minute.
+TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 export MUJOCO_GL ?= egl
 
 .PHONY: demo test bench paper step lint clean
@@ -14,7 +18,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip
 	# The CPU build of torch first: an unpinned torch would pull a multi-GB CUDA build.
-	$(PY) -m pip install torch==2.13.0
+	$(PY) -m pip install --retries 1 --index-url $(TORCH_INDEX) torch==2.13.0
 	$(PY) -m pip install -e ".[dev]"
 	touch $(STAMP)
 

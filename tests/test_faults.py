@@ -10,6 +10,7 @@ force of PSMC and VB-PSMC stays bounded by F and VB-PSMC is the slowest.
 from __future__ import annotations
 
 import os
+import warnings
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -560,6 +561,20 @@ def test_inert_event_equals_no_wrapper(inert) -> None:
         assert_same((*a[:4], without_faults(a[4])), (*b[:4], b[4]))
 
 
+@pytest.mark.parametrize(
+    ("start", "when"), [((0.5, 2.0), "never"), ((0.1, 0.3), "not in every episode")]
+)
+def test_a_window_past_the_time_limit_warns(start: tuple[float, float], when: str) -> None:
+    """With control_dt=0.001 an episode lasts 0.2 s: a window starting later cannot occur."""
+    env = make(record=False, control_dt=0.001)
+    with pytest.warns(UserWarning, match=f"ends at 0.2 s .*happens {when}"):
+        CommandSpike(env, start=start)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        CommandSpike(env, start=(0.0, 0.19))  # always inside
+        PowerLoss(make(record=False), start=(0.5, 2.0))  # default 4 s episodes
+
+
 # ----------------------------------------------------------------------------- CommandDelay
 @pytest.mark.parametrize("k", [1, 2, 5])
 def test_command_delay_delays_by_exactly_k_steps(k: int) -> None:
@@ -572,6 +587,20 @@ def test_command_delay_delays_by_exactly_k_steps(k: int) -> None:
     # Until the first action arrives the servo holds its reset command.
     np.testing.assert_allclose(delayed[:k], np.tile(info_d["command"], (k, 1)), atol=1e-6)
     assert not np.allclose(delayed[k - 1], delayed[k], atol=1e-3)
+
+
+@pytest.mark.parametrize("k", [0, 2])
+def test_command_delay_passes_float64_actions_unchanged(k: int) -> None:
+    """Float64 commands arrive as given (a float32 cast used to round them), and a finite one
+    beyond float32's range is clipped as without the wrapper, not turned into inf."""
+    actions = random_actions().astype(np.float64) + 1e-9  # not representable in float32
+    actions[7] = (1e300, -1e300)
+    _, steps_d = episode(CommandDelay(make(record=False), steps=k), 0, actions)
+    _, steps_0 = episode(make(record=False), 0, actions)
+    delayed = np.array([s[4]["command"] for s in steps_d])
+    direct = np.array([s[4]["command"] for s in steps_0])
+    np.testing.assert_array_equal(delayed[k:], direct[: len(direct) - k])
+    assert sum(s[4]["violations"]["invalid_action"] for s in steps_d) == 0
 
 
 def test_command_delay_queue_is_refilled_at_reset() -> None:

@@ -73,3 +73,21 @@ def test_the_benchs_episodes_replay_the_env_through_its_resets() -> None:
     replayed, _ = rollout.rollout(m, mujoco.MjData(m), states, controls)
     np.testing.assert_array_equal(replayed[:, -1], np.array(ends))
     assert not np.array_equal(states[1], states[2])  # every episode from its own reset
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["-m", "vbpsmc_gym.compare"], ["-m", "vbpsmc_gym.bench"], ["-m", "vbpsmc_gym.paper"],
+     ["train/ppo.py"], ["train/evaluate.py"], ["train/summarize.py"]],
+)  # fmt: skip
+def test_every_command_prints_its_help(argv: list[str]) -> None:
+    """``--help`` (argparse formats each help text with ``%``: a stray one used to crash it)."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run(
+        [sys.executable, *argv, "--help"], cwd=root, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("usage:") and "--help" in done.stdout

@@ -103,7 +103,8 @@ def _field_docs(cls: type) -> dict[str, str]:
 def parse_args(argv: list[str] | None = None) -> Args:
     """``Args`` from the command line (``--total-timesteps``, ``--env-kwargs`` JSON, ...)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    docs = _field_docs(Args)
+    # argparse %-formats help strings: a literal % ("~30% less") must be doubled.
+    docs = {k: v.replace("%", "%%") for k, v in _field_docs(Args).items()}
     for f in dataclasses.fields(Args):
         flag = "--" + f.name.replace("_", "-")
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()

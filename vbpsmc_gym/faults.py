@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import collections
 import math
+import warnings
 from collections.abc import Sequence
 from typing import Any, SupportsFloat
 
@@ -99,6 +100,17 @@ class _WindowFault(Event[ObsType, ActType]):
         self.start, self.duration = _check_window(start, duration)
         self._t = 0
         self._first = self._last = -1
+        # Windows are in seconds and episodes in steps: with a short policy period (control_dt)
+        # the default windows can lie past the time limit, and the event would silently not occur.
+        steps = getattr(env.spec, "max_episode_steps", None)
+        if steps is not None and self.start[1] >= steps * self.base.dt:
+            horizon = steps * self.base.dt
+            when = "never" if self.start[0] >= horizon else "not in every episode"
+            warnings.warn(
+                f"{type(self).__name__}: start={self.start} s but an episode ends at "
+                f"{horizon:g} s ({steps} steps of {self.base.dt:g} s): the event happens {when}",
+                stacklevel=3,  # the caller of the event's constructor
+            )
 
     def _draw_window(self) -> None:
         dt = self.base.dt
@@ -338,7 +350,8 @@ class SensorNoise(Event[ObsType, ActType]):
 class CommandDelay(Event[ObsType, ActType]):
     """Commands arrive ``steps`` policy steps late (an RWRL-style delay).
 
-    Until the first delayed action arrives the servo keeps holding its reset command.
+    Until the first delayed action arrives the servo keeps holding its reset command (as the
+    action space's float32). Later actions arrive unchanged, in their own dtype.
 
     Args:
         env: A ``VBPSMCArm-v0`` env.
@@ -376,8 +389,12 @@ class CommandDelay(Event[ObsType, ActType]):
         return obs, _mark(info, self.name, self.steps > 0)
 
     def before_step(self, action: ActType) -> ActType:
-        """The action given ``steps`` steps ago; this one joins the queue."""
-        self._queue.append(np.array(action, dtype=np.float32, copy=True))
+        """The action given ``steps`` steps ago; this one joins the queue, as given."""
+        if not self.steps:
+            return action
+        # A copy in the action's own dtype: a float32 cast would round float64 commands and
+        # turn finite values beyond float32's range into inf (held as invalid, not clipped).
+        self._queue.append(np.array(action, copy=True))
         return self._queue.popleft()  # type: ignore[return-value]
 
     def after_step(self, info: dict[str, Any] | None) -> bool:
