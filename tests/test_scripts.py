@@ -91,3 +91,29 @@ def test_every_command_prints_its_help(argv: list[str]) -> None:
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith("usage:") and "--help" in done.stdout
+
+
+def test_summarize_finds_the_first_evaluation_at_90_percent(tmp_path: Path) -> None:
+    """Success pooled over the seeds' episodes: 17 + 18 + 19 of 60 is 0.9 exactly (the mean
+    of the seeds' rates rounds to just below it)."""
+    import csv
+    import importlib.util
+
+    import numpy as np
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("summarize", root / "train" / "summarize.py")
+    summarize = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(summarize)
+    for seed, wins in enumerate(((10, 17, 20), (12, 18, 20), (14, 19, 20))):
+        run = tmp_path / "runs" / f"VBPSMCArm-v0__vbpsmc__{seed}"
+        run.mkdir(parents=True)
+        successes = np.array([[i < w for i in range(20)] for w in wins])
+        zeros = np.zeros((3, 20))
+        np.savez(run / "evaluations.npz", timesteps=np.array([10, 20, 30]),
+                 successes=successes, results=zeros, ep_lengths=zeros)  # fmt: skip
+    summarize.main(["--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "out")])
+    with open(tmp_path / "out" / "first_success_90.csv") as fh:
+        (row,) = csv.DictReader(fh)
+    assert row == {"servo": "vbpsmc", "seeds": "3", "episodes_per_eval": "60",
+                   "first_timesteps": "20"}  # fmt: skip

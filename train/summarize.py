@@ -8,6 +8,8 @@ reads every ``{env}__{servo}__{seed}`` folder under ``--runs`` (``evaluations.np
 
 * ``learning_curves.csv`` / ``learning_curves.png``: eval success rate and return against
   environment steps, per servo (mean and range over seeds);
+* ``first_success_90.csv``: per servo, the first evaluation whose success over all seeds'
+  episodes is at least 90%;
 * ``final_success.csv``: success over the final evaluation episodes, per run and per servo;
 * ``matrix.csv`` / ``matrix.md``: trained-with × deployed-with success rate, episode cost and time
   over the speed limit under each fault, means over seeds with 95% confidence intervals;
@@ -49,6 +51,10 @@ def _read_csv(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
+#: The training target: evaluation success over all seeds' episodes (first_success_90.csv).
+SUCCESS_TARGET = 0.9
+
+
 def learning_curves(runs: list[tuple[str, int, Path]], out: Path) -> None:
     """Eval success and return against steps, per servo, as CSV and PNG."""
     import matplotlib
@@ -56,7 +62,8 @@ def learning_curves(runs: list[tuple[str, int, Path]], out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = []
+    rows: list[dict[str, Any]] = []
+    first: list[dict[str, Any]] = []
     fig, (ax_s, ax_r) = plt.subplots(1, 2, figsize=(10, 3.8))
     for servo in SERVO_NAMES:
         curves = [np.load(d / "evaluations.npz") for s, _, d in runs if s == servo]
@@ -65,6 +72,18 @@ def learning_curves(runs: list[tuple[str, int, Path]], out: Path) -> None:
         n = min(len(c["timesteps"]) for c in curves)
         steps = curves[0]["timesteps"][:n]
         succ = np.array([c["successes"][:n].mean(axis=1) for c in curves])
+        # Over all seeds' episodes at once, not a mean of the seeds' rates: 54 of 60 is 0.9
+        # exactly, where (0.85 + 0.9 + 0.95) / 3 rounds to 0.8999999999999999.
+        pooled = np.concatenate([c["successes"][:n] for c in curves], axis=1).mean(axis=1)
+        hit = np.flatnonzero(pooled >= SUCCESS_TARGET)
+        first.append(
+            {
+                "servo": servo,
+                "seeds": len(curves),
+                "episodes_per_eval": sum(c["successes"].shape[1] for c in curves),
+                "first_timesteps": int(steps[hit[0]]) if hit.size else "",
+            }
+        )
         ret = np.array([c["results"][:n].mean(axis=1) for c in curves])
         for i, t in enumerate(steps):
             rows.append(
@@ -72,7 +91,7 @@ def learning_curves(runs: list[tuple[str, int, Path]], out: Path) -> None:
                     "servo": servo,
                     "timesteps": int(t),
                     "seeds": len(curves),
-                    "success_mean": succ[:, i].mean(),
+                    "success_mean": pooled[i],
                     "success_min": succ[:, i].min(),
                     "success_max": succ[:, i].max(),
                     "return_mean": ret[:, i].mean(),
@@ -100,6 +119,7 @@ def learning_curves(runs: list[tuple[str, int, Path]], out: Path) -> None:
     plt.close(fig)
     if rows:
         _write(rows, out / "learning_curves.csv")
+        _write(first, out / "first_success_90.csv")
 
 
 def final_success(runs: list[tuple[str, int, Path]], out: Path) -> list[dict[str, Any]]:

@@ -1,6 +1,6 @@
 """Short rollout of each servo under an over-eager policy: peak speed and force.
 
-``python -m vbpsmc_gym.demo`` (``make demo``) runs, for PID, PSMC and VB-PSMC in task space,
+``python -m vbpsmc_gym.demo`` (``make step``) runs, for PID, PSMC and VB-PSMC in task space,
 the paper's point-to-point step: the arm starts at ``c - (0.2, 0)`` m and the policy commands
 ``c + (0.2, 0)`` m at once (``c`` the workspace centre), for 3 s. It prints, per servo, the
 peak end-effector speed, the time spent above the speed limit, the peak servo force, the
