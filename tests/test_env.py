@@ -305,7 +305,11 @@ def test_a_timestep_changed_after_make_stops_the_env() -> None:
 def test_a_servo_or_model_of_another_timestep_assigned_directly_is_refused() -> None:
     env = gym.make(ENV_ID).unwrapped
     env.reset(seed=0)
-    env.servo = PID(T=0.002)  # past set_servo's check
+    servo = env.servo
+    with pytest.raises(ValueError, match=r"servo T=0\.002 must equal"):
+        env.servo = PID(T=0.002)  # env.servo is set_servo: refused at once
+    assert env.servo is servo
+    env._servo = PID(T=0.002)  # past set_servo's check: step still refuses
     with pytest.raises(ValueError, match=r"servo T=0\.002 must equal"):
         env.step(np.zeros(2))
     env = gym.make(ENV_ID).unwrapped

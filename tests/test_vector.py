@@ -83,10 +83,20 @@ def test_sb3_step_outputs_are_not_overwritten_by_the_next_step() -> None:
     venv.close()
 
 
-@pytest.mark.parametrize("dtype", [np.float32, np.int64, np.bool_, object])
+@pytest.mark.parametrize("dtype", [np.complex128, np.bool_, object, np.str_])
+def test_actions_that_are_not_real_numbers_are_refused(dtype: type) -> None:
+    """As the single env: complex (its imaginary part would be lost), bool, object, str."""
+    envs = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    envs.reset(seed=9)
+    with pytest.raises(TypeError, match="real numbers"):
+        envs.step(np.ones((3, 2)).astype(dtype))
+    envs.close()
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.int64, np.int8])
 def test_actions_of_other_dtypes_step_as_their_float64_values(dtype: type) -> None:
-    """float32, integer, bool and object actions give what the same actions as float64 give."""
-    values = np.array([[1, 0], [0, 1], [-1, 1]]) if dtype is not np.bool_ else np.eye(3, 2)
+    """float32 and integer actions give what the same actions as float64 give."""
+    values = np.array([[1, 0], [0, 1], [-1, 1]])
     outs = []
     for actions in (values.astype(dtype), values.astype(np.float64)):
         envs = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="vector_entry_point")
@@ -191,6 +201,40 @@ def test_sb3_adapter_equals_dummy_vec_env() -> None:
                 assert a["TimeLimit.truncated"] == b["TimeLimit.truncated"]
 
 
+def test_sb3_adapter_resets_with_options_and_reset_infos_as_dummy_vec_env() -> None:
+    """``set_options`` (one per env, or one for all) and ``seed`` for the next reset only, and
+    ``reset_infos`` from every reset, autoresets included: the same as ``DummyVecEnv``'s."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from vbpsmc_gym.sb3 import make_sb3_vec_env
+
+    dummy = make_vec_env("VBPSMCArm-v0", n_envs=3, env_kwargs={"max_episode_steps": 5})
+    native = make_sb3_vec_env(3, max_episode_steps=5)
+    per_env = [{"goal": [0.1, 0.3]}, {}, {"qpos": [0.4, -0.8], "goal": [-0.2, 0.45]}]
+    rng = np.random.default_rng(5)
+    for options, seed in ((per_env, 8), ({"ee_pos": [0.05, 0.35]}, None), (None, None)):
+        for venv in (dummy, native):
+            if seed is not None:
+                venv.seed(seed)
+            if options is not None:
+                venv.set_options(options)
+        assert_same(native.reset(), dummy.reset())  # the third: options and seeds used once
+        assert_same(native.reset_infos, dummy.reset_infos)
+        assert native._options == [{}] * 3 and native._seeds == [None] * 3
+        for _ in range(6):  # through an autoreset
+            actions = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
+            (o1, r1, d1, _), (o2, r2, d2, _) = dummy.step(actions), native.step(actions)
+            assert_same((o2, r2, d2), (o1, r1, d1))
+            assert_same(native.reset_infos, dummy.reset_infos)
+    goals = [info["goal"] for info in native.reset_infos]
+    assert not np.array_equal(goals[0], goals[1])  # the reset infos are each arm's own
+    native.set_options([{}] * 2)
+    with pytest.raises(ValueError, match="expected 3 options"):
+        native.reset()
+    dummy.close()
+    native.close()
+
+
 def test_sb3_adapter_renders_as_dummy_vec_env() -> None:
     """SB3's ``render`` tiles the arms' frames: the same image as ``DummyVecEnv``'s."""
     from stable_baselines3.common.env_util import make_vec_env
@@ -252,26 +296,138 @@ def test_sb3_adapter_evaluates_as_monitor_wrapped_dummy_vec_env() -> None:
     assert len(returns) == 5 and lengths == [200] * 5 and len(set(returns)) == 5
 
 
-def test_diverging_arms_terminate_as_in_sync_vector_env(unlimited_model) -> None:
-    """MuJoCo's divergence inside the threaded step: reported per arm, then autoreset."""
+class _SubstepsAside(gym.Wrapper):
+    """Takes ``info["substeps"]`` out of a single env's info and keeps it (``None``: reset).
+
+    So that ``SyncVectorEnv`` batches the rest: it cannot batch the substep rows of arms that
+    ran different numbers of ticks (a diverged arm runs fewer).
+    """
+
+    def reset(self, **kwargs):
+        self.substeps = None
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.substeps = info.pop("substeps", None)
+        return obs, reward, terminated, truncated, info
+
+
+def _sync_substeps_aside(n: int, **kwargs) -> gym.vector.SyncVectorEnv:
+    return gym.vector.SyncVectorEnv(
+        [lambda: _SubstepsAside(gym.make("VBPSMCArm-v0", **kwargs))] * n
+    )
+
+
+def _with_substeps(sync: gym.vector.SyncVectorEnv, info: dict) -> dict:
+    """``info`` with its single envs' substeps put back as the native env batches them.
+
+    Arms that ran the same number of ticks: Gymnasium's own batching (``_add_info``); else one
+    object array per key, of each arm's own arrays, ``None`` for the arms reset instead.
+    """
+    subs = [env.substeps for env in sync.envs]
+    stepped = [i for i, sub in enumerate(subs) if sub is not None]
+    if not stepped:
+        return info
+    mask = np.isin(np.arange(sync.num_envs), stepped)
+    batched: dict = {}
+    if len({len(subs[i]["time"]) for i in stepped}) == 1:
+        for i in stepped:
+            batched = sync._add_info(batched, subs[i], i)
+    else:
+        for key in subs[stepped[0]]:
+            batched[key] = np.full(sync.num_envs, None, dtype=object)
+            for i in stepped:
+                batched[key][i] = subs[i][key]
+            batched[f"_{key}"] = mask.copy()
+    return {**info, "substeps": batched, "_substeps": mask}
+
+
+def _plain(x):
+    """Object arrays as lists, for assert_same (numpy compares them element by element)."""
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(_plain(v) for v in x)
+    if isinstance(x, np.ndarray) and x.dtype == object:
+        return ["object array", *x.tolist()]
+    return x
+
+
+@pytest.mark.parametrize("record", [False, True])
+def test_diverging_arms_terminate_as_in_sync_vector_env(unlimited_model, record: bool) -> None:
+    """MuJoCo's divergence inside the threaded step: reported per arm, then autoreset.
+
+    With ``record_substeps`` a diverged arm's substep rows are the ticks it ran, as its single
+    env's.
+    """
     # B = 5e4 diverges on some arms and not others: the reset arms' infos then merge into the
     # step's (per-key masks).
-    kwargs = {"servo": "pid", "servo_params": {"B": 5e4}, "model_file": str(unlimited_model)}
+    kwargs = {"servo": "pid", "servo_params": {"B": 5e4}, "model_file": str(unlimited_model),
+              "record_substeps": record}  # fmt: skip
     native = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="vector_entry_point",
                           **kwargs)  # fmt: skip
-    sync = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="sync", **kwargs)
+    sync = _sync_substeps_aside(3, **kwargs)
     assert_same(native.reset(seed=2), sync.reset(seed=2))
-    diverged, mixed = np.zeros(3, dtype=bool), False
+    diverged, mixed, short = np.zeros(3, dtype=bool), False, False
     for _ in range(8):
         actions = np.full((3, 2), 0.5, np.float32)
         out_native, out_sync = native.step(actions), sync.step(actions)
-        assert_same(out_native, out_sync)
+        if record:
+            out_sync = (*out_sync[:4], _with_substeps(sync, out_sync[4]))
+            subs = [env.substeps for env in sync.envs]
+            short |= any(sub is not None and len(sub["time"]) < 20 for sub in subs)
+        assert_same(_plain(out_native), _plain(out_sync))
         terminated, info = out_native[2], out_native[4]
         if terminated.any():
             assert info["sim_unstable"][terminated].all()
         diverged |= terminated
         mixed |= 0 < terminated.sum() < 3
     assert diverged.all() and mixed
+    assert short == record  # the diverged arms' records did stop early
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_diverged_arm_records_only_the_ticks_it_ran(n: int) -> None:
+    """An arm kicked into divergence mid-step: its substep rows are the ticks it ran (here 1),
+    as the single env's, not the full step with the last step's rows (and made-up times).
+
+    One arm: ``(1, k, ...)`` arrays, as ``SyncVectorEnv`` gives. Three, the others running
+    all 20 ticks: one object array per key, each arm's own rows.
+    """
+    native = VBPSMCArmVectorEnv(n, record_substeps=True)
+    sync = _sync_substeps_aside(n, record_substeps=True)
+    assert_same(native.reset(seed=0), sync.reset(seed=0))
+    rng = np.random.default_rng(4)
+    for t in range(7):
+        actions = rng.uniform(-1, 1, (n, 2))
+        if t == 5:
+            actions[0] = -1.0
+            for env in (native.envs[0], sync.envs[0].unwrapped):
+                env.data.qvel[0] = 1e11  # diverges at the first tick
+        out_native, out_sync = native.step(actions), sync.step(actions)
+        out_sync = (*out_sync[:4], _with_substeps(sync, out_sync[4]))
+        assert_same(_plain(out_native), _plain(out_sync))
+        if t == 5:
+            sub = out_native[4]["substeps"]
+            assert out_native[2][0] and out_native[4]["sim_unstable"][0]
+            assert len(sub["command"][0]) == len(sub["time"][0]) == 1
+            assert sub["command"].dtype == (object if n > 1 else np.float64)
+            if n > 1:
+                assert sub["command"][1].shape == (20, 2)
+        if t == 6 and n > 1:  # arm 0 reset instead: the others' full rows, batched again
+            assert out_native[4]["substeps"]["command"].shape == (n, 20, 2)
+    if n == 1:  # a plain SyncVectorEnv batches a single arm's short rows the same way
+        plain = gym.make_vec("VBPSMCArm-v0", num_envs=1, vectorization_mode="sync",
+                             record_substeps=True)  # fmt: skip
+        ref = VBPSMCArmVectorEnv(1, record_substeps=True)
+        assert_same(ref.reset(seed=3), plain.reset(seed=3))
+        for env in (ref.envs[0], plain.envs[0].unwrapped):
+            env.data.qvel[0] = 1e11
+        assert_same(ref.step(-np.ones((1, 2))), plain.step(-np.ones((1, 2))))
+        plain.close()
+    native.close()
+    sync.close()
 
 
 @pytest.mark.parametrize(

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 
 from gymnasium.envs.registration import register, registry
 
@@ -26,7 +27,16 @@ def has_display() -> bool:
 # Headless rendering by default; MuJoCo reads MUJOCO_GL when it is first imported (gymnasium's
 # registration does not import it).
 if "MUJOCO_GL" not in os.environ and not has_display():
-    os.environ["MUJOCO_GL"] = "egl"
+    if "mujoco" in sys.modules:  # too late: MuJoCo has chosen GLFW, which needs a display
+        warnings.warn(
+            "mujoco was imported before vbpsmc_gym, with MUJOCO_GL unset and no display: "
+            'MuJoCo has chosen GLFW, so render_mode="rgb_array" will fail in this process. '
+            "Set MUJOCO_GL=egl in the environment before importing mujoco (or import "
+            "vbpsmc_gym first).",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    os.environ["MUJOCO_GL"] = "egl"  # still: a spawned process imports mujoco afresh
 
 __version__ = "0.1.0"
 

@@ -43,6 +43,17 @@ class SB3VecEnv(VecEnv):
     rounded to 6 digits, length ``l``, time ``t`` since the start) at the end of an episode, with
     the return summed over the float64 rewards, so no ``VecMonitor`` is needed.
 
+    The per-step infos carry only :data:`INFO_KEYS` (``cost``, ``ee_speed_max``,
+    ``force_max``, ``distance``, ``is_success``, ``sim_unstable``) and ``violations``, plus
+    SB3's ``terminal_observation``, ``TimeLimit.truncated`` and ``episode`` at an episode's
+    end (for speed: SB3 takes a dict per arm and step). Not there: ``ee_pos``, ``command``,
+    ``proxy``, ``goal``, ``reward_dist``, ``reward_action_rate``, ``force_ratio_max``,
+    ``contact_force_max``, ``invalid_action``, ``faults`` and ``substeps`` (use SB3's
+    ``DummyVecEnv`` of the single envs for them).
+    Resets are as ``DummyVecEnv``'s: :meth:`seed` and ``set_options`` (one dict for all envs
+    or one per env) apply to the next :meth:`reset` only, and ``reset_infos[i]`` is env
+    ``i``'s whole reset info, from :meth:`reset` and from every reset at an episode's end.
+
     Args:
         venv: A vector env made with ``autoreset_mode=SAME_STEP``.
     """
@@ -53,23 +64,19 @@ class SB3VecEnv(VecEnv):
         self.venv = venv
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None
-        self._seeds: list[int | None] | None = None
         self._returns = np.zeros(venv.num_envs)  # float64 sums, as Python's floats
         self._lengths = np.zeros(venv.num_envs, dtype=np.int64)
         self._start = time.time()
 
-    def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        """Seed the next reset: env ``i`` gets ``seed + i`` (as SB3's own vec envs)."""
-        self._seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
-        return self._seeds
-
     def reset(self) -> np.ndarray:
-        """Reset all envs (with the seeds given to :meth:`seed`, once)."""
-        obs, _ = self.venv.reset(seed=self._seeds)
-        self._seeds = None
+        """Reset all envs, as ``DummyVecEnv``: the seeds and options set before, once."""
+        # As DummyVecEnv: an env's options only where they are not empty.
+        options = [opts if opts else None for opts in self._options]
+        obs, self.reset_infos = self.venv._reset_arms(self._seeds, options)
+        self._reset_seeds()
+        self._reset_options()
         self._returns[:] = 0.0
         self._lengths[:] = 0
-        self.reset_infos = [{} for _ in range(self.num_envs)]
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -103,8 +110,9 @@ class SB3VecEnv(VecEnv):
         self._returns += rewards
         self._lengths += 1
         if np.count_nonzero(dones):
-            final_obs, _ = venv._reset_done(dones, obs)
+            final_obs, reset_infos = venv._reset_done(dones, obs)
             for i in np.flatnonzero(dones):
+                self.reset_infos[i] = reset_infos[i]  # as DummyVecEnv at its resets
                 d = infos[i]
                 d["terminal_observation"] = final_obs[i]
                 d["TimeLimit.truncated"] = bool(r.truncated[i] and not r.terminated[i])

@@ -5,7 +5,10 @@ from __future__ import annotations
 import ctypes
 import itertools
 import math
+import numbers
+import os
 import warnings
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -30,6 +33,8 @@ TASK_WORKSPACE = (np.array([-0.25, 0.25]), np.array([0.25, 0.50]))
 # Joint-space commands map onto the joint ranges shrunk by this margin [rad], so that a
 # full-scale command holds the arm next to its limit rather than on it.
 JOINT_MARGIN = 0.05
+# The keys ``reset(options=...)`` reads; any other key raises (a misspelt one would be ignored).
+RESET_OPTIONS = ("goal", "qpos", "ee_pos")
 # MuJoCo's warnings for a diverged simulation (it then resets mjData silently).
 _WARNINGS = [
     int(mujoco.mjtWarning.mjWARN_BADQPOS),
@@ -51,6 +56,37 @@ def _check_display() -> None:
             '(MuJoCo\'s viewer would end the process); render_mode="rgb_array" works headless '
             "(MUJOCO_GL=egl)"
         )
+
+
+def _real(name: str, value: Any) -> float:
+    """``value`` as a float; ``TypeError`` naming the argument unless it is a real number."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a real number, got {value!r}")
+    return float(value)
+
+
+def _flag(name: str, value: Any) -> bool:
+    """``value`` as a bool; ``TypeError`` naming the argument unless it is a bool, 0 or 1."""
+    # bool("no") would be True; 0 and 1 are a common spelling of a switch.
+    if not (isinstance(value, numbers.Integral | np.bool_) and value in (0, 1)):
+        raise TypeError(f"{name} must be a bool (or 0 or 1), got {value!r}")
+    return bool(value)
+
+
+def _as_action(action: Any) -> np.ndarray:
+    """``step``'s slow path, for anything but a float ndarray: an array of real numbers.
+
+    Raises:
+        TypeError: For complex (whose imaginary part would be dropped), bool, object or
+            string actions.
+    """
+    array = np.asarray(action)
+    if array.dtype.kind not in "fiu":
+        raise TypeError(
+            f"action must hold real numbers (float or int), got dtype {array.dtype} "
+            f"({type(action).__name__})"
+        )
+    return array
 
 
 def _check_servo_T(servo: Servo, timestep: float) -> None:
@@ -80,7 +116,9 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     0.05 rad (shoulder [-0.65, 2.35] rad, elbow [0.35, 2.55] rad). The command is held over the
     env step. Out-of-range actions are clipped. NaN/inf actions are *not* raised on: the last
     valid command is held, ``info["invalid_action"]`` is ``True`` and the step counts as a
-    violation (``cost = 1``), so a diverging policy never sends NaN to MuJoCo.
+    violation (``cost = 1``), so a diverging policy never sends NaN to MuJoCo. Float and int
+    arrays (and lists of numbers) are accepted; any other kind (complex, bool, object, str)
+    raises ``TypeError``, a shape other than ``(2,)`` ``ValueError``.
 
     ## Observation Space
     ``Box(float64, (14,))`` with finite bounds; values are clipped into them:
@@ -115,9 +153,12 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Starting State
     The arm starts at the ``home`` keyframe (end effector at the workspace centre) plus uniform
     joint noise of ±``reset_noise_scale`` rad, at rest, holding still where it is; the goal is
-    drawn uniformly in the workspace rectangle. ``reset(options=...)`` with ``"goal"`` (x, y)
-    [m], and ``"qpos"`` [rad] or ``"ee_pos"`` [m] (through :meth:`inverse_kinematics`) fixes
-    them.
+    drawn uniformly in ``env.unwrapped.goal_region`` (the task-space rectangle above).
+    ``reset(options=...)`` with ``"goal"`` (x, y) [m], and ``"qpos"`` [rad] or ``"ee_pos"``
+    [m] (through :meth:`inverse_kinematics`) fixes them; the joint angles are clipped into the
+    joint ranges. A goal (there or through :meth:`set_goal`) outside the goal region raises
+    ``ValueError`` (the observation would clip it), and so does any other option key (listing
+    the valid ones, :data:`RESET_OPTIONS`).
 
     ## Episode End
     Truncation by the registered time limit (200 steps = 4 s). Like Reacher the episode does
@@ -128,6 +169,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Arguments
     - ``servo``: ``"vbpsmc"`` (default), ``"psmc"``, ``"pid"`` or a
       :class:`~vbpsmc_gym.servos.Servo` instance (the env uses a fresh copy of its configuration).
+      ``env.unwrapped.servo = ...`` later is :meth:`set_servo`, checked the same way.
     - ``servo_params``: dict overriding the default gains (keys: the servo's parameters).
       Defaults are the paper's gains (K = 80000, B = 600, L = 100000, F = 80, H = 0.2,
       T = 0.001) with V = ``speed_limit`` in task space; in joint space per-joint gains with
@@ -141,15 +183,17 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``speed_tolerance``: relative tolerance of the speed check (default 0.01).
     - ``force_bound``: bound for counting force violations (default: the servo's ``F``, or the
       default ``F`` of the space for PID or ``F = inf``).
-    - ``goal_tolerance`` [m] (0.02), ``dist_weight`` (1.0), ``action_rate_weight`` (0.01),
-      ``reset_noise_scale`` [rad] (0.05).
+    - ``goal_tolerance`` [m] (0.02, positive), ``dist_weight`` (1.0), ``action_rate_weight``
+      (0.01), ``reset_noise_scale`` [rad] (0.05): these three finite and ``>= 0``.
     - ``record_substeps``: add ``info["substeps"]`` with per-substep arrays ``time`` [s],
       ``ee_pos`` [m], ``ee_vel`` [m/s], ``command``, ``proxy``, ``force`` (servo space units),
       ``torque`` [N m] (delivered, after the motors' limits) and ``contact_force`` [N] (net
       force on the obstacle, from the model's contact sensor).
-    - ``render_mode``: ``"rgb_array"`` (headless with ``MUJOCO_GL=egl``) or ``"human"``
-      (MuJoCo's viewer; ``RuntimeError`` without a display, see :func:`vbpsmc_gym.has_display`);
-      ``width``/``height`` of the frames.
+    - ``render_mode``: ``"rgb_array"`` (headless with ``MUJOCO_GL=egl``; a ``RuntimeError``
+      saying so where MuJoCo has no OpenGL context) or ``"human"`` (MuJoCo's viewer;
+      ``RuntimeError`` without a display, see :func:`vbpsmc_gym.has_display`);
+      ``width``/``height`` of the frames [pixels] (ints, 480 x 480 by default, at most the
+      model's offscreen framebuffer, ``<visual><global offwidth/offheight>``: 640 x 480).
     - ``model_file``: path of an alternative MJCF model with the same names.
     - ``skip_parked_collisions``: turn MuJoCo's collision detection off (``mjDSBL_CONTACT`` in
       ``model.opt.disableflags``) while the obstacle is parked out of reach, and on again while
@@ -162,6 +206,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
       skip MuJoCo's constraint stage (``mjDSBL_CONSTRAINT``; there is nothing to make or solve),
       again bit-identically, for another ~9% of the step; between steps the model's flags are
       its own.
+
+    Numbers of the wrong type raise ``TypeError`` and values out of range ``ValueError``, both
+    naming the argument, when the env is made; ``record_substeps`` and
+    ``skip_parked_collisions`` must be bools (or 0 or 1).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
@@ -200,12 +248,39 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             ("goal_tolerance", goal_tolerance),
             ("control_dt", control_dt),
         ):
-            if not (math.isfinite(value) and value > 0):
+            if not (math.isfinite(_real(name, value)) and value > 0):
                 raise ValueError(f"{name} must be positive and finite, got {value!r}")
-        if not (math.isfinite(speed_tolerance) and speed_tolerance >= 0):
-            raise ValueError(f"speed_tolerance must be >= 0, got {speed_tolerance!r}")
+        # The reward subtracts both weights: a negative one would reward what it should cost.
+        for name, value in (
+            ("speed_tolerance", speed_tolerance),
+            ("dist_weight", dist_weight),
+            ("action_rate_weight", action_rate_weight),
+            ("reset_noise_scale", reset_noise_scale),
+        ):
+            if not (math.isfinite(_real(name, value)) and value >= 0):
+                raise ValueError(f"{name} must be >= 0 and finite, got {value!r}")
+        for name, value in (("width", width), ("height", height)):
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+                raise TypeError(f"{name} must be an int [pixels], got {value!r}")
+        if model_file is not None and not isinstance(model_file, str | os.PathLike):
+            raise TypeError(f"model_file must be a path (str or os.PathLike), got {model_file!r}")
 
-        self.model = mujoco.MjModel.from_xml_path(str(model_file or model_path()))
+        self.model = mujoco.MjModel.from_xml_path(
+            str(model_path() if model_file is None else model_file)
+        )
+        # The frames are rendered into the model's offscreen framebuffer: a larger frame would
+        # fail only at the first render().
+        frame = self.model.vis.global_
+        for name, value, limit, attr in (
+            ("width", width, frame.offwidth, "offwidth"),
+            ("height", height, frame.offheight, "offheight"),
+        ):
+            if not 0 < value <= limit:
+                raise ValueError(
+                    f"{name} must be in [1, {limit}] pixels (the model's offscreen framebuffer; "
+                    f'a larger one needs <visual><global {attr}="..."/> in the MJCF), '
+                    f"got {value!r}"
+                )
         self.data = mujoco.MjData(self.model)
         self.space = space
         self.joint_space = space == "joint"
@@ -215,7 +290,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self.dist_weight = float(dist_weight)
         self.action_rate_weight = float(action_rate_weight)
         self.reset_noise_scale = float(reset_noise_scale)
-        self.record_substeps = bool(record_substeps)
+        self.record_substeps = _flag("record_substeps", record_substeps)
         self.render_mode = render_mode
         self.width, self.height = int(width), int(height)
 
@@ -231,7 +306,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._tick = timestep  # what the servo's T and n_substeps were made for
 
         self._lookup_ids()
-        self._skip_parked = bool(skip_parked_collisions)
+        self._skip_parked = _flag("skip_parked_collisions", skip_parked_collisions)
         self._flags0 = int(self.model.opt.disableflags)  # the model's own, kept while placed
         self._contact_bit = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         self._contact_own = self._flags0 & self._contact_bit
@@ -259,7 +334,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._cmd_half = (float(high[0] - low[0]) / 2, float(high[1] - low[1]) / 2)
         self._force_bound_arg = force_bound
         self._power, self._sensor_noise = 1.0, 0.0  # the fault hooks' values, see below
-        self.servo: Servo
+        self._servo: Servo  # behind the servo property; step reads it directly
         self.set_servo(servo, servo_params)
 
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
@@ -326,6 +401,9 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         """Restore a pickled or copied env, bound to its own MjData and arrays."""
+        if "servo" in state:  # pickled before servo became a property
+            state = {**state, "_servo": state["servo"]}
+            del state["servo"]
         self.__dict__.update(state)
         self._attach()
 
@@ -433,16 +511,30 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             full = {**PAPER_GAINS, "T": self.model.opt.timestep, "V": self.speed_limit}
         return {k: v for k, v in full.items() if k in cls.Config.param_names()}
 
+    @property
+    def servo(self) -> Servo:
+        """The position servo. Assigning one is :meth:`set_servo` (checked, a fresh copy)."""
+        return self._servo
+
+    @servo.setter
+    def servo(self, servo: str | Servo) -> None:
+        self.set_servo(servo)
+
     def set_servo(self, servo: str | Servo, servo_params: dict[str, Any] | None = None) -> None:
         """Replace the servo, as if the env had been made with ``servo`` and ``servo_params``.
 
         The new servo is reset at the current state (holding the current command), and is
-        reset again by :meth:`reset`.
+        reset again by :meth:`reset`; the force bound follows its ``F`` (unless the env was
+        made with ``force_bound``). ``env.servo = servo`` does the same.
 
         Raises:
+            TypeError: If ``servo_params`` is not a mapping.
             ValueError: For an unknown servo name or parameter key (listing the valid ones),
-                invalid gains, or ``T`` different from the model timestep.
+                invalid gains, or ``T`` different from the model timestep. The env is then
+                unchanged.
         """
+        if servo_params is not None and not isinstance(servo_params, Mapping):
+            raise TypeError(f"servo_params must be a dict or None, got {servo_params!r}")
         params = dict(servo_params or {})
         if isinstance(servo, str):
             if servo not in SERVOS:
@@ -463,9 +555,9 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         _check_servo_T(new, self.model.opt.timestep)
         if new.config.n not in (None, 2):
             raise ValueError(f"servo gains are for {new.config.n} coordinates; the arm has 2")
-        self.servo = new
-        self.servo.reset(np.zeros(2))  # allocate; the real reset happens below or in reset()
-        self.force_bound = self._resolve_force_bound()
+        new.reset(np.zeros(2))  # allocate; the real reset happens below or in reset()
+        bound = self._resolve_force_bound(new)  # may raise: the env is not changed before
+        self._servo, self.force_bound = new, bound
         fcfg = [self.speed_limit * (1.0 + self.speed_tolerance), self._power]
         fcfg += list(np.broadcast_to(self.force_bound, (2,)))
         fcfg += list(self._jnt_range[0]) + list(self._jnt_range[1])
@@ -473,19 +565,27 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         fcfg += list(self._cmd_low) + list(self._cmd_half)  # the action map, apply_action()
         self._fcfg = np.array(fcfg, dtype=np.float64)
         if not getattr(self, "_needs_reset", True):
-            self.servo.reset(self._measure(), self._command)
+            new.reset(self._measure(), self._command)
 
-    def _resolve_force_bound(self) -> np.ndarray:
-        if self._force_bound_arg is not None:
-            bound = np.broadcast_to(np.asarray(self._force_bound_arg, float), (2,)).copy()
+    def _resolve_force_bound(self, servo: Servo) -> np.ndarray:
+        """The force bound of ``servo``: the ``force_bound`` argument, else its ``F``."""
+        arg = self._force_bound_arg
+        if arg is not None:
+            try:
+                bound = np.asarray(arg, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise TypeError(f"force_bound must be a number or a pair, got {arg!r}") from None
+            if bound.ndim > 1 or bound.size not in (1, 2):
+                raise ValueError(f"force_bound must be a number or a pair, got {arg!r}")
+            bound = np.broadcast_to(bound.reshape(-1), (2,)).copy()
         else:
-            bound = self.servo.params[4].copy()  # the servo's F (inf for PID)
+            bound = servo.params[4].copy()  # the servo's F (inf for PID)
             if not np.all(np.isfinite(bound)):
                 bound = np.asarray(self.default_servo_params("psmc")["F"], float)
                 bound = np.broadcast_to(bound, (2,)).copy()
         if np.any(~(bound > 0)):
-            raise ValueError(f"force_bound must be positive, got {self._force_bound_arg!r}")
-        if self.servo.axis_norm is False and bound[0] != bound[1]:
+            raise ValueError(f"force_bound must be positive, got {arg!r}")
+        if servo.axis_norm is False and bound[0] != bound[1]:
             raise ValueError("with norm='l2' the force bound must be a scalar")
         return bound
 
@@ -505,7 +605,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         return np.clip(self._normalise(command), -1.0, 1.0)
 
     def _binding(self) -> tuple[Any, ...]:
-        servo = self.servo
+        servo = self._servo
         return (servo.state, servo.out, servo.params, self._fcfg, self.record_substeps, self.data,
                 self.model)  # fmt: skip
 
@@ -515,7 +615,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         ``data`` and ``model`` both count: the row holds their addresses (and, with
         ``skip_parked_collisions``, the address of the model's flags).
         """
-        servo, (state, out, params, fcfg, record, data, model) = self.servo, self._bound
+        servo, (state, out, params, fcfg, record, data, model) = self._servo, self._bound
         if (
             servo.state is not state
             or servo.out is not out
@@ -533,8 +633,9 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         The servo's sampling period ``T`` (it runs once per physics tick) and the substeps per
         env step (``dt``) follow from ``model.opt.timestep`` when the env is made. ``reset`` and
         ``step`` call this first, so a timestep changed afterwards (``model.opt.timestep = ...``,
-        another ``env.model``, a servo assigned directly) stops the env instead of running it
-        with the wrong ``T`` and ``dt``; putting the timestep back lets it go on.
+        another ``env.model``) stops the env instead of running it with the wrong ``T`` and
+        ``dt``; putting the timestep back lets it go on. (A servo assigned to ``env.servo`` is
+        checked at once, by :meth:`set_servo`.)
         """
         timestep = self._opt.timestep
         if timestep != self._tick:
@@ -543,7 +644,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"(the servo's T, {self.n_substeps} substeps per step of {self.dt} s); make a "
                 "new env for another timestep"
             )
-        _check_servo_T(self.servo, timestep)
+        _check_servo_T(self._servo, timestep)
 
     def _bind(self) -> None:
         """Write the addresses, scalars and shapes of this env's step into its context row.
@@ -552,7 +653,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         ``step`` re-binds before the compiled call whenever one of them was replaced, so the
         row never points at freed memory.
         """
-        m, d, servo, c = self.model, self.data, self.servo, self._ctx
+        m, d, servo, c = self.model, self.data, self._servo, self._ctx
         self._opt = m.opt  # env.model may have been replaced
         self.check_timestep()
         if d is not self._viewed:  # data was replaced: view the new one
@@ -780,12 +881,32 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._normalise(target).astype(np.float32)
 
     def set_goal(self, goal: np.ndarray) -> None:
-        """Move the goal (and its marker) to ``goal = (x, y)`` [m]."""
-        goal = np.asarray(goal, dtype=np.float64)
-        if goal.shape != (2,) or not np.all(np.isfinite(goal)):
-            raise ValueError(f"goal must be a finite (x, y), got {goal!r}")
+        """Move the goal (and its marker) to ``goal = (x, y)`` [m].
+
+        Raises:
+            ValueError: If ``goal`` is not a finite (x, y) inside the goal region (the
+                observation's goal bounds, which would clip it).
+        """
+        goal = self._checked_goal(goal, "goal")
         self._goal[:] = goal  # in place: the compiled loop (and a vector env) hold the array
         self.data.mocap_pos[self._goal_mocap, :2] = goal
+
+    def _checked_goal(self, goal: Any, name: str) -> np.ndarray:
+        """``goal`` as a float64 (x, y); ``ValueError`` naming ``name`` unless it is observable.
+
+        The observation clips the goal into its bounds (``goal_region`` when the env was made):
+        a goal outside would be seen by the policy at another place than reward and info use.
+        """
+        xy = np.asarray(goal, dtype=np.float64)
+        if xy.shape != (2,) or not np.all(np.isfinite(xy)):
+            raise ValueError(f"{name} must be a finite (x, y), got {goal!r}")
+        low, high = self.observation_space.low[4:6], self.observation_space.high[4:6]
+        if np.any(xy < low) or np.any(xy > high):
+            raise ValueError(
+                f"{name} {xy.tolist()} is outside the goal region x in [{low[0]}, {high[0]}], "
+                f"y in [{low[1]}, {high[1]}] m (the observation's goal bounds)"
+            )
+        return xy
 
     def observation(self) -> np.ndarray:
         """The observation of the current state (what ``step`` and ``reset`` return)."""
@@ -805,30 +926,25 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start an episode: arm near ``home`` at rest, servo holding still, new goal."""
+        """Start an episode: arm near ``home`` at rest, servo holding still, new goal.
+
+        Raises:
+            TypeError: If ``options`` is not a dict.
+            ValueError: For an option key other than ``"goal"``, ``"qpos"``, ``"ee_pos"``,
+                both ``"qpos"`` and ``"ee_pos"``, a goal outside the goal region, or a bad
+                value; nothing is changed then.
+        """
         self.check_timestep()  # before anything changes
+        q, goal = self._reset_options(options)  # so are the options
         super().reset(seed=seed)
-        options = options or {}
         m, d = self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, self._home_key)
-        if "qpos" in options and "ee_pos" in options:
-            raise ValueError("give options['qpos'] or options['ee_pos'], not both")
-        if "qpos" in options:
-            q = np.asarray(options["qpos"], dtype=np.float64)
-            if q.shape != (2,) or not np.all(np.isfinite(q)):
-                raise ValueError(f"options['qpos'] must be two finite angles, got {q!r}")
-        elif "ee_pos" in options:
-            q = self.inverse_kinematics(options["ee_pos"])
-        else:
+        if q is None:
             noise = self.np_random.uniform(-self.reset_noise_scale, self.reset_noise_scale, 2)
             q = d.qpos[self._qadr] + noise
         d.qpos[self._qadr] = np.clip(q, *self._jnt_range)
         d.qvel[:] = 0.0
-        if "goal" in options:
-            goal = np.asarray(options["goal"], dtype=np.float64)
-            if goal.shape != (2,) or not np.all(np.isfinite(goal)):
-                raise ValueError(f"options['goal'] must be a finite (x, y), got {goal!r}")
-        else:
+        if goal is None:
             goal = self.np_random.uniform(*self.goal_region)
         self.set_goal(goal)
         self.power = 1.0
@@ -837,7 +953,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         p0 = self._measure()
         self._command[:] = p0  # in place, like the goal
         self._action[:] = self._to_action(p0)
-        self.servo.reset(p0)
+        self._servo.reset(p0)
         self._warnings0 = self._warning_count()
         self._bind_if_stale()
         self._ctx[kern.C_WARN0] = self._warnings0
@@ -845,6 +961,30 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode == "human":
             self.render()
         return self._get_obs(), self._info_reset()
+
+    def _reset_options(
+        self, options: dict[str, Any] | None
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The joint angles and goal that ``options`` fixes (``None``: drawn), checked."""
+        if options is None:
+            return None, None
+        if not isinstance(options, Mapping):
+            raise TypeError(f"options must be a dict or None, got {options!r}")
+        unknown = [key for key in options if key not in RESET_OPTIONS]
+        if unknown:
+            raise ValueError(f"unknown reset options {unknown}; valid: {list(RESET_OPTIONS)}")
+        if "qpos" in options and "ee_pos" in options:
+            raise ValueError("give options['qpos'] or options['ee_pos'], not both")
+        q = goal = None
+        if "qpos" in options:
+            q = np.asarray(options["qpos"], dtype=np.float64)
+            if q.shape != (2,) or not np.all(np.isfinite(q)):
+                raise ValueError(f"options['qpos'] must be two finite angles, got {q!r}")
+        elif "ee_pos" in options:
+            q = self.inverse_kinematics(options["ee_pos"])
+        if "goal" in options:
+            goal = self._checked_goal(options["goal"], "options['goal']")
+        return q, goal
 
     def _info_reset(self) -> dict[str, Any]:
         return {
@@ -861,7 +1001,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._opt.timestep != self._tick:  # inlined check_timestep(): every step
             self.check_timestep()
         if type(action) is not np.ndarray or action.dtype.kind != "f":
-            action = np.asarray(action, dtype=np.float64)
+            action = _as_action(action)  # the type check costs nothing on a float ndarray
         if action.shape != (2,):
             raise ValueError(f"action must have shape (2,), got {action.shape}")
         self._act_in[...] = action  # clipped, mapped and checked by the compiled step
@@ -931,7 +1071,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         Used where MuJoCo's C library cannot be located, and by the tests, which check that
         both give bit-identical trajectories.
         """
-        m, d, servo, c = self.model, self.data, self.servo, self._ctx
+        m, d, servo, c = self.model, self.data, self._servo, self._ctx
         prm, st, out = servo.params, servo.state[0], servo.out[0]
         xpos, xanchor, xaxis, qpos, qvel, ctrl = self._views
         record, noisy = bool(c[kern.C_RECORD]), bool(c[kern.C_NOISY])
@@ -980,7 +1120,16 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             return None
         if self.render_mode == "rgb_array":
             if self._renderer is None:
-                self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+                try:
+                    self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+                except mujoco.FatalError as err:
+                    # MuJoCo picks its OpenGL backend once, when it is first imported: GLFW
+                    # (which needs a display) unless MUJOCO_GL says otherwise.
+                    raise RuntimeError(
+                        f"MuJoCo could not create an OpenGL context ({err}). Without a display, "
+                        "set MUJOCO_GL=egl (or osmesa) in the environment before mujoco is "
+                        "first imported; vbpsmc_gym sets it only if it is imported first"
+                    ) from err
             self._renderer.update_scene(self.data, camera="top")
             return self._renderer.render()
         if self._viewer is None:  # pragma: no cover - needs a display

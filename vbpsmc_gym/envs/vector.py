@@ -13,6 +13,15 @@ bit.
 The abnormal events of :mod:`vbpsmc_gym.faults` work here too (``faults=``): each arm gets
 its own wrapper chain, whose ``before_step``/``after_step`` hooks run around the batched step.
 
+With ``record_substeps=True``, ``info["substeps"]`` holds, per key, what ``SyncVectorEnv``
+batches: an array of shape ``(num_envs, n_substeps, ...)`` (zeros and a ``False`` mask for
+arms reset instead of stepped). An arm whose simulation diverged records only the ticks it
+ran, as the single env: if every stepping arm ran the same ``k`` ticks the arrays are
+``(num_envs, k, ...)``; if they differ (where ``SyncVectorEnv`` cannot batch the rows), each
+key is an object array of shape ``(num_envs,)`` holding each arm's own array (``None`` for
+the arms not stepped). Either way ``info["substeps"][key][i]`` of a stepped arm ``i`` is
+its single env's ``info["substeps"][key]``, bit for bit.
+
 When to use it: many arms in one process (RL with a large batch, parameter sweeps). Use
 ``SubprocVecEnv``/``AsyncVectorEnv`` instead for a viewer window (``render_mode="human"``),
 other wrappers around the single envs, or more cores than one process uses well.
@@ -34,7 +43,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from vbpsmc_gym.envs import _kernels as kern
-from vbpsmc_gym.envs.arm import VBPSMCArmEnv
+from vbpsmc_gym.envs.arm import VBPSMCArmEnv, _as_action
 
 
 @intrinsic
@@ -343,11 +352,26 @@ class VBPSMCArmVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"expected {self.num_envs} seeds, got {len(seeds)}")
-        obs = np.zeros(self.observation_space.shape)
+        obs, arm_infos = self._reset_arms(seeds, [options] * self.num_envs)
         infos: dict[str, Any] = {}
-        for i, s in enumerate(seeds):
-            obs[i], info = self._reset_env(i, s, options)
+        for i, info in enumerate(arm_infos):
             infos = self._add_info(infos, info, i)
+        return obs, infos
+
+    def _reset_arms(
+        self, seeds: Sequence[int | None], options: Sequence[dict[str, Any] | None]
+    ) -> tuple[np.ndarray, list[dict[str, Any]]]:
+        """Reset every arm, arm ``i`` with ``seeds[i]`` and ``options[i]``; obs, their infos.
+
+        Per-arm options are what SB3's ``VecEnv.set_options`` gives (the SB3 adapter).
+        """
+        if len(options) != self.num_envs:
+            raise ValueError(f"expected {self.num_envs} options, got {len(options)}")
+        obs = np.zeros(self.observation_space.shape)
+        infos = []
+        for i, (s, opts) in enumerate(zip(seeds, options, strict=True)):
+            obs[i], info = self._reset_env(i, s, opts)
+            infos.append(info)
         self._autoreset[:] = False
         self._check_uniform()
         return obs, infos
@@ -355,8 +379,8 @@ class VBPSMCArmVectorEnv(VectorEnv):
     def _advance(self, actions: np.ndarray) -> _Advance:
         """Reset the arms due for a NEXT_STEP autoreset, step the others; no ``info`` yet."""
         actions = np.asarray(actions)
-        if actions.dtype.kind not in "fiub":  # as the single env: other kinds through float64
-            actions = np.asarray(actions, dtype=np.float64)
+        if actions.dtype.kind not in "fiu":  # as the single env: complex, bool, ... refused
+            actions = _as_action(actions)
         if actions.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
         envs = self.envs
@@ -418,14 +442,18 @@ class VBPSMCArmVectorEnv(VectorEnv):
         return _Advance(obs, rewards, terminated, truncated, stepping, fl, ints, flags, vec, faults,
                         reset_infos, t0)  # fmt: skip
 
-    def _reset_done(self, done: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, dict]:
-        """Reset the arms in ``done`` now (SAME_STEP): their final observations, reset infos."""
+    def _reset_done(
+        self, done: np.ndarray, obs: np.ndarray
+    ) -> tuple[np.ndarray, dict[int, dict[str, Any]]]:
+        """Reset the arms in ``done`` now (SAME_STEP): their final observations, reset infos.
+
+        The reset infos are per arm (``{i: info}``): the SB3 adapter keeps them as they are.
+        """
         final_obs = np.full(self.num_envs, None, dtype=object)
-        infos: dict[str, Any] = {}
+        infos: dict[int, dict[str, Any]] = {}
         for i in np.flatnonzero(done):
             final_obs[i] = obs[i].copy()
-            obs[i], reset_info = self._reset_env(int(i), None, None)
-            infos = self._add_info(infos, reset_info, int(i))
+            obs[i], infos[int(i)] = self._reset_env(int(i), None, None)
         return final_obs, infos
 
     def step(
@@ -462,7 +490,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         if r.faults:
             infos["faults"] = with_masks(r.faults)
         if e0.record_substeps:
-            infos["substeps"] = with_masks(self._substeps(r.t0, mask))
+            infos["substeps"] = with_masks(self._substeps(r.t0, mask, r.terminated))
         infos = with_masks(infos)
         if not np.count_nonzero(mask):  # every arm reset: only the reset infos, as SyncVectorEnv
             infos = {}
@@ -473,23 +501,47 @@ class VBPSMCArmVectorEnv(VectorEnv):
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and np.count_nonzero(done):
             # Gymnasium's SAME_STEP: the final observation and info of the ended episodes go
             # to info["final_obs"] / info["final_info"], the reset ones take their place.
-            final_obs, reset_infos = self._reset_done(done, obs)
+            final_obs, arm_infos = self._reset_done(done, obs)
+            reset_infos: dict[str, Any] = {}
+            for i, info in arm_infos.items():
+                reset_infos = self._add_info(reset_infos, info, i)
             infos = {**reset_infos, "final_obs": final_obs, "_final_obs": done.copy(),
                      "final_info": infos, "_final_info": done.copy()}  # fmt: skip
         elif self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
             self._autoreset = done
         return obs, r.rewards, r.terminated, r.truncated, infos
 
-    def _substeps(self, t0: np.ndarray | None, mask: np.ndarray) -> dict[str, Any]:
+    def _substeps(
+        self, t0: np.ndarray | None, mask: np.ndarray, diverged: np.ndarray
+    ) -> dict[str, Any]:
+        """``info["substeps"]``: the stepped arms' records, the ticks each ran (see the module).
+
+        An arm that diverged (``diverged``: terminated, only by divergence) ran fewer ticks
+        than ``n_substeps`` (``_kernels.N_DONE``); the rest of its record is the last step's.
+        """
         e0 = self.envs[0]
         rec = np.array([env._rec for env in self.envs])
         rec[~mask] = 0.0
-        k = e0.n_substeps
-        time = t0[:, None] + e0.model.opt.timestep * np.arange(k)
+        dt, k = e0.model.opt.timestep, e0.n_substeps
+        fields = kern.record_fields(2)
+        if np.count_nonzero(diverged):
+            ticks = self._stats[:, kern.N_DONE].astype(np.int64)
+            ran = np.unique(ticks[mask])
+            if len(ran) > 1:  # rows of different lengths: one object array per key
+                sub: dict[str, Any] = {key: np.full(self.num_envs, None, dtype=object)
+                                       for key in ("time", *fields)}  # fmt: skip
+                for i in np.flatnonzero(mask):
+                    n = ticks[i]
+                    sub["time"][i] = t0[i] + dt * np.arange(n)  # as the single env's
+                    for key, cols in fields.items():
+                        sub[key][i] = rec[i, :n, cols].copy()
+                return sub
+            k = int(ran[0])
+        time = t0[:, None] + dt * np.arange(k)
         time[~mask] = 0.0
         sub = {"time": time}
-        for key, cols in kern.record_fields(2).items():
-            sub[key] = np.ascontiguousarray(rec[:, :, cols])
+        for key, cols in fields.items():
+            sub[key] = np.ascontiguousarray(rec[:, :k, cols])
         return sub
 
     def render(self) -> tuple[np.ndarray | None, ...]:
