@@ -223,6 +223,19 @@ def test_unknown_reset_options_list_the_valid_keys(make: Any) -> None:
         env.reset(seed=1, options=options)
 
 
+def test_reset_qpos_outside_the_joint_ranges_is_clipped_into_them() -> None:
+    """Documented handling: the joint angles of options["qpos"] are clipped into the ranges."""
+    env = gym.make(ENV_ID)
+    base = env.unwrapped
+    low, high = base._jnt_range
+    env.reset(seed=0, options={"qpos": [10.0, -10.0]})
+    np.testing.assert_array_equal(base.data.qpos[base._qadr], [high[0], low[1]])
+    # the observation is that of the clipped state, and the arm steps on from it
+    np.testing.assert_array_equal(base.observation()[8:10], np.cos([high[0], low[1]]))
+    obs, *_ = env.step(np.zeros(2, np.float32))
+    assert np.all(np.isfinite(obs))
+
+
 # ----------------------------------------------------------------------------- 5. actions
 @pytest.mark.parametrize(
     "action",
