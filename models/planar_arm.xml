@@ -42,7 +42,8 @@
         <!--
           200/400 W-class rotor (~0.5e-4 kg m^2) through 100:1: 0.5 kg m^2. The paper's gains
           applied per joint (B = 600 N m s/rad at T = 1 ms) need an effective inertia above
-          about B*T/2 = 0.3 kg m^2 to be stable: 0.5 keeps a margin everywhere.
+          (2BT + KT^2)/4 = 0.32 kg m^2 to be stable (models/README.md): 0.5 keeps a margin
+          everywhere.
           Torque limit: repeated peak torque of a size-17 100:1 harmonic drive (54 N m).
           The range keeps the elbow away from the stretched (q2 = 0) and folded (q2 = pi)
           singular configurations.

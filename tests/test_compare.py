@@ -124,7 +124,9 @@ def test_episodes_csv_one_row_per_episode(run1: tuple) -> None:
     assert keys == {(s, f, str(i), "0") for s in SERVOS for f in FAULTS for i in range(SEEDS)}
     for r in table:
         for col in EPISODE_COLUMNS[4:]:
-            assert math.isfinite(float(r[col])), (col, r)
+            v = float(r[col])
+            # overshoot is NaN (not measured) in an episode without a large error
+            assert math.isfinite(v) or (col == "overshoot_mm" and math.isnan(v)), (col, r)
         assert float(r["success"]) in (0.0, 1.0)
         assert float(r["max_servo_force"]) > 0 and float(r["max_ee_speed"]) > 0
     # The returned rows are what was written.
@@ -459,3 +461,51 @@ def test_skipping_parked_collisions_changes_no_episode(servo: str) -> None:
     assert_same(rows_skip, rows)
     assert_same(rec_skip, rec)
     assert compare.make_env(servo, "none").unwrapped.skip_parked_collisions
+
+
+@pytest.mark.parametrize(("df", "t"), [(1, 12.706), (30, 2.042), (31, 2.0395), (40, 2.0211),
+                                       (60, 2.0003), (120, 1.9799), (10_000, 1.9602)])  # fmt: skip
+def test_t95_follows_the_t_distribution_beyond_the_table(df: int, t: float) -> None:
+    """Reference values: standard t tables (4 decimals beyond 30)."""
+    assert compare.t95(df) == pytest.approx(t, abs=1e-3 if df <= 30 else 1e-4)
+
+
+def test_joint_space_force_claims_use_the_per_joint_bound(tmp_path: Path) -> None:
+    """In joint space ||f|| may exceed the larger bound while no joint exceeds its own: the
+    verdict is the env's per-joint count, in N m."""
+    compare.main(["--space", "joint", "--servos", "psmc", "vbpsmc", "--faults", "none",
+                  "--seeds", "2", "--episodes", "1", "--workers", "1", "--no-plots",
+                  "--out", str(tmp_path)])  # fmt: skip
+    text = (tmp_path / "report.md").read_text()
+    assert "max_servo_force [N m]" in text and "EXCEEDS" not in text
+    assert text.count("never exceeds F = (47.5, 24) N m per joint in 2 episodes") == 2
+
+
+def test_claims_judge_the_force_bound_by_the_worst_episode() -> None:
+    """Peaks of 81 and 79 N average 80: the claim must still say EXCEEDS (the env counted)."""
+    g = {"psmc": {"episodes": 2, "violation_force_sum": 3, "max_servo_force_max": 81.0}}
+    (claim,) = compare._claims("none", g, np.array([80.0, 80.0]))
+    assert claim.startswith("PSMC EXCEEDS (3 substeps over it) F = 80 N")
+
+
+def test_the_table_says_in_how_many_episodes_a_metric_was_measured() -> None:
+    rows = [{"servo": "pid", "fault": "power_loss", "episode_cost": 1.0,
+             **{m: 1.0 for m in compare.METRICS}} for _ in range(3)]  # fmt: skip
+    rows[0]["overshoot_mm"] = math.nan  # no large error when power returned
+    (s,) = compare.summarize(rows)
+    assert s["overshoot_mm_n"] == 2 and s["max_ee_speed_n"] == 3
+    line = compare.markdown_table([s]).splitlines()[2]
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    column = 2 + compare.REPORT_COLUMNS.index("overshoot_mm")
+    assert cells[column] == "1.000 ± 0.000 (2/3)"
+    assert cells[2] == "1.000 ± 0.000"  # measured in every episode: no count
+
+
+def test_tracking_rmse_excludes_pressing_against_the_wall() -> None:
+    """Against the wall the error is the wall's distance to the goal, not tracking: NaN."""
+    env = compare.make_env("vbpsmc", "contact", "task")
+    row, rec = compare.run_episode(env, compare._Policy("aggressive", env, rng_seed=0), 0)
+    env.close()
+    assert row["sustained_contact_force"] > 0  # it pressed until the end
+    assert math.isnan(row["tracking_rmse_mm"])
+    assert len(rec["fault_active"]) == len(rec["time"])

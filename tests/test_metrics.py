@@ -208,7 +208,20 @@ def test_overshoot_counts_only_segments_with_a_large_initial_error() -> None:
     # With a 5 mm threshold for a "large" error, the 20 mm overshoot counts.
     assert metrics.overshoot_mm(rec, large_error=0.005) == pytest.approx(20.0, abs=1e-9)
     # Above the first segment's 0.1 m error nothing counts.
-    assert metrics.overshoot_mm(rec, large_error=0.2) == 0.0
+    # No segment with a large error: nothing measured (NaN), not "no overshoot" (0).
+    assert math.isnan(metrics.overshoot_mm(rec, large_error=0.2))
+
+
+def test_overshoot_after_counts_the_sample_at_after() -> None:
+    """MuJoCo's accumulated time lags the exact tick times: 0.1 + 0.2 < 0.3 in floats."""
+    xs = [0.0, 0.05, 0.09, 0.103, 0.1]
+    rec = record(ee_pos=line_x(xs), target=const([0.1, 0.0], 5))
+    rec["time"] = np.array([0.0, 0.1, 0.1 + 0.2 - 2e-16, 0.4, 0.5])
+    # from the sample at 0.3 s on: its error (10 mm) is below the large error, so NaN...
+    assert math.isnan(metrics.overshoot_mm(rec, after=0.3))
+    # ...and with a 5 mm threshold that segment, starting at the sample at 0.3 s, counts
+    assert metrics.overshoot_mm(rec, large_error=0.005, after=0.3) == pytest.approx(3.0)
+    assert math.isnan(metrics.overshoot_mm(rec, after=1.0))  # nothing after the end
 
 
 def test_overshoot_large_error_threshold_is_inclusive() -> None:
@@ -235,10 +248,10 @@ def test_overshoot_after_counts_from_that_time_on() -> None:
     assert metrics.overshoot_mm(rec) == pytest.approx(10.0, abs=1e-9)
     # From index 3 on the segment starts at x = 0.1: a 0.1 m error, 3 mm overshoot.
     assert metrics.overshoot_mm(rec, after=rec["time"][3]) == pytest.approx(3.0, abs=1e-9)
-    # From index 5 on the initial error is 3 mm: not a large error.
-    assert metrics.overshoot_mm(rec, after=rec["time"][5]) == 0.0
+    # From index 5 on the initial error is 3 mm: not a large error, nothing measured.
+    assert math.isnan(metrics.overshoot_mm(rec, after=rec["time"][5]))
     # After the end of the record nothing is left.
-    assert metrics.overshoot_mm(rec, after=1.0) == 0.0
+    assert math.isnan(metrics.overshoot_mm(rec, after=1.0))
 
 
 # ---------------------------------------------------------------------------- re-convergence

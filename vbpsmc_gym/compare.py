@@ -77,7 +77,7 @@ REPORT_COLUMNS = (
     "success",
 )
 
-# Two-sided 95% Student t quantiles for n - 1 degrees of freedom; 1.96 beyond 30.
+# Two-sided 95% Student t quantiles for n - 1 degrees of freedom (beyond 30: t95).
 _T95 = {
     1: 12.706,
     2: 4.303,
@@ -188,7 +188,7 @@ def run_episode(
 
     base = env.unwrapped
     obs, info = env.reset(seed=seed)
-    subs, costs, faults_active = [], [], []
+    subs, costs, faults_active, pressing = [], [], [], []
     total = 0.0
     violations = {"speed": 0, "force": 0, "contact": 0}
     done = False
@@ -198,13 +198,16 @@ def run_episode(
         costs.append(info["cost"])
         flags = info.get("faults", {})
         faults_active.append(any(flags.get(name, False) for name in WINDOW_EVENTS))
+        pressing.append(bool(flags.get("contact", False)))  # the wall pushes back
         total += float(reward)
         for k in violations:
             violations[k] += info["violations"][k]
         done = terminated or truncated
     rec = metrics.collect(subs)
     rec["target"] = base.command_target(rec["command"])
-    rec["fault_active"] = np.repeat(np.asarray(faults_active, dtype=bool), base.n_substeps)
+    # (a diverged last step recorded fewer ticks than n_substeps)
+    active = np.repeat(np.asarray(faults_active, dtype=bool), base.n_substeps)
+    rec["fault_active"] = active[: len(rec["time"])]
     # Overshoot and re-convergence count from the end of the last event window (spike,
     # outage), so that what happens without power or under a wrong command is not blamed on
     # the recovery. Events that last all episode long (noise, delay, the wall) do not shift it.
@@ -213,9 +216,10 @@ def run_episode(
     if windows:
         after = float(rec["time"][0]) + (windows[-1] + 1) * base.dt
     row = metrics.summarize(rec, base.speed_limit, base.speed_tolerance, after=after)
-    # Normal operation: the last second, if no event is active then.
+    # Normal operation: the last second, if no event is active and no wall pushes back then
+    # (pressing against it, the error is the wall's distance to the goal, not tracking).
     n_last = round(1.0 / base.dt)
-    normal = len(faults_active) >= n_last and not any(faults_active[-n_last:])
+    normal = len(faults_active) >= n_last and not any(faults_active[-n_last:] + pressing[-n_last:])
     tail = np.zeros(len(rec["time"]), bool)
     tail[-n_last * base.n_substeps :] = True
     row["tracking_rmse_mm"] = 1000 * metrics.tracking_rmse(rec, tail) if normal else math.nan
@@ -245,6 +249,26 @@ def run_job(job: Job) -> tuple[list[dict[str, Any]], dict[str, np.ndarray] | Non
     return rows, kept
 
 
+def t95(df: int) -> float:
+    """Two-sided 95% Student t quantile for ``df`` degrees of freedom.
+
+    The table up to 30; beyond, the Cornish-Fisher expansion about the normal quantile (to
+    ~1e-5; 1.96 itself would make the interval 4% too narrow at 31).
+    """
+    if df in _T95:
+        return _T95[df]
+    if df < 1:
+        raise ValueError(f"df must be >= 1, got {df}")
+    z, v = 1.959963984540054, float(df)
+    return (
+        z
+        + (z**3 + z) / (4 * v)
+        + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * v**2)
+        + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * v**3)
+        + (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / (92160 * v**4)
+    )
+
+
 def mean_ci(values: Sequence[float]) -> tuple[float, float, int]:
     """Mean, 95% confidence half-width (Student t) and count of the finite values."""
     x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=np.float64)
@@ -253,7 +277,7 @@ def mean_ci(values: Sequence[float]) -> tuple[float, float, int]:
         return math.nan, math.nan, 0
     if n == 1:
         return float(x[0]), math.nan, 1
-    t = _T95.get(n - 1, 1.96)
+    t = t95(n - 1)
     return float(x.mean()), float(t * x.std(ddof=1) / math.sqrt(n)), n
 
 
@@ -272,8 +296,13 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for (servo, fault), rs in groups.items():
         s: dict[str, Any] = {"servo": servo, "fault": fault, "episodes": len(rs)}
         for m in METRICS:
-            mean, ci, _ = mean_ci([r[m] for r in rs])
-            s[f"{m}_mean"], s[f"{m}_ci95"] = mean, ci
+            # _n: the episodes the metric was measured in (NaN: not measured, e.g. no
+            # overshoot without a large error, no re-convergence), shown where not all.
+            mean, ci, n = mean_ci([r[m] for r in rs])
+            s[f"{m}_mean"], s[f"{m}_ci95"], s[f"{m}_n"] = mean, ci, n
+        # For the claims: the worst episode, not the mean of the peaks.
+        s["max_servo_force_max"] = max(r["max_servo_force"] for r in rs)
+        s["violation_force_sum"] = sum(r["violation_force"] for r in rs)
         fails = [1.0 if r["episode_cost"] > 0 else 0.0 for r in rs]
         s["failure_mean"] = failure_rate([r["episode_cost"] for r in rs])
         s["failure_ci95"] = mean_ci(fails)[1]
@@ -291,36 +320,64 @@ def _fmt(mean: float, ci: float) -> str:
     return f"{text} ± {ci:.{digits}f}" if math.isfinite(ci) else text
 
 
-def markdown_table(summary: list[dict[str, Any]]) -> str:
-    """The summary as a markdown table (mean ± 95% CI)."""
-    units = {**METRICS, "failure": "-"}
-    head = ["fault", "servo", *[f"{c} [{units[c]}]" for c in REPORT_COLUMNS]]
+def units(space: str = "task") -> dict[str, str]:
+    """The metrics' units; in joint space the servo force is a torque."""
+    out = {**METRICS, "failure": "-"}
+    if space == "joint":
+        out["max_servo_force"] = "N m"
+    return out
+
+
+def markdown_table(summary: list[dict[str, Any]], space: str = "task") -> str:
+    """The summary as a markdown table (mean ± 95% CI; ``(k/n)`` where measured in k of n)."""
+    unit = units(space)
+    head = ["fault", "servo", *[f"{c} [{unit[c]}]" for c in REPORT_COLUMNS]]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s in summary:
         cells = [s["fault"], LABELS.get(s["servo"], s["servo"])]
-        cells += [_fmt(s[f"{c}_mean"], s[f"{c}_ci95"]) for c in REPORT_COLUMNS]
+        for c in REPORT_COLUMNS:
+            cell = _fmt(s[f"{c}_mean"], s[f"{c}_ci95"])
+            n = s.get(f"{c}_n", s["episodes"])
+            cells.append(cell if n in (0, s["episodes"]) else f"{cell} ({n}/{s['episodes']})")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _bound_text(force_bound: np.ndarray, space: str) -> str:
+    """``F = 80 N`` (task space, one bound) or ``F = (47.5, 24) N m`` (per joint)."""
+    b = np.atleast_1d(np.asarray(force_bound, dtype=np.float64))
+    unit = units(space)["max_servo_force"]
+    if np.all(b == b[0]):
+        return f"F = {b[0]:g} {unit}"
+    return f"F = ({', '.join(f'{x:g}' for x in b)}) {unit} per joint"
 
 
 def _by(summary: list[dict[str, Any]], fault: str) -> dict[str, dict[str, Any]]:
     return {s["servo"]: s for s in summary if s["fault"] == fault}
 
 
-def _claims(fault: str, g: dict[str, dict[str, Any]], force_bound: float) -> list[str]:
-    """The paper's claims that can be checked on this fault, with the measured verdict."""
+def _claims(
+    fault: str, g: dict[str, dict[str, Any]], force_bound: np.ndarray, space: str = "task"
+) -> list[str]:
+    """The paper's claims that can be checked on this fault, with the measured verdict.
+
+    ``force_bound``: the env's bound per coordinate (``env.unwrapped.force_bound``).
+    """
     out = []
+    unit = units(space)["max_servo_force"]
 
     def m(servo: str, key: str) -> float:
         return g[servo][f"{key}_mean"] if servo in g else math.nan
 
     bounded = [s for s in ("psmc", "vbpsmc") if s in g]
     for s in bounded:
-        peak = max(r for r in [m(s, "max_servo_force")])
-        ok = peak <= force_bound * (1 + 1e-9)
+        # The env's own count of substeps over the bound (per joint in joint space, where the
+        # norm of f may exceed the larger bound without any joint exceeding its own).
+        over, n = g[s]["violation_force_sum"], g[s]["episodes"]
+        verdict = "never exceeds" if over == 0 else f"EXCEEDS ({over} substeps over it)"
         out.append(
-            f"{LABELS[s]} {'never exceeds' if ok else 'EXCEEDS'} F = {force_bound:g} N "
-            f"(mean peak {peak:.1f} N)."
+            f"{LABELS[s]} {verdict} {_bound_text(force_bound, space)} in {n} episodes "
+            f"(largest ||f|| {g[s]['max_servo_force_max']:.1f} {unit})."
         )
     if "vbpsmc" in g and len(g) > 1:
         t = {s: m(s, "time_over_speed_limit") for s in g}
@@ -335,10 +392,14 @@ def _claims(fault: str, g: dict[str, dict[str, Any]], force_bound: float) -> lis
         o = {s: m(s, "overshoot_mm") for s in g}
         ok = o["pid"] > 1.0 and o["psmc"] < 1.0 and o["vbpsmc"] < 1.0
         out.append(
-            "Overshoot after power returns: "
-            + ", ".join(f"{LABELS[s]} {o[s]:.2f} mm" for s in g)
+            "Overshoot after power returns (mean over the episodes with a large error then): "
+            + ", ".join(
+                f"{LABELS[s]} {o[s]:.2f} mm ({g[s]['overshoot_mm_n']}/{g[s]['episodes']})"
+                for s in g
+            )
             + (
-                " — PID overshoots, PSMC and VB-PSMC approach without overshoot (as the paper)."
+                " — PID overshoots, PSMC and VB-PSMC approach without overshoot (as the paper"
+                " argues; its experiments have no power loss)."
                 if ok
                 else " — this does NOT match the paper's claim (PID overshoots, the others not)."
             )
@@ -368,7 +429,8 @@ def _claims(fault: str, g: dict[str, dict[str, Any]], force_bound: float) -> lis
             )
         )
         p5 = {s: m(s, "contact_force_5ms") for s in g}
-        above = all(p5[s] > force_bound for s in g)
+        # A contact force [N] compares with F only in task space (in joint space F is torque).
+        above = space == "task" and all(p5[s] > float(np.max(force_bound)) for s in g)
         out.append(
             "Impact force (peak of the 5 ms average): "
             + ", ".join(f"{LABELS[s]} {p5[s]:.0f} N" for s in g)
@@ -383,23 +445,28 @@ def _claims(fault: str, g: dict[str, dict[str, Any]], force_bound: float) -> lis
     return out
 
 
-def report(summary: list[dict[str, Any]], args: argparse.Namespace, force_bound: float) -> str:
-    """The markdown report: settings, table, and one paragraph per fault."""
+def report(summary: list[dict[str, Any]], args: argparse.Namespace, force_bound: np.ndarray) -> str:
+    """The markdown report: settings, table, and one paragraph per fault.
+
+    ``force_bound``: the env's bound per coordinate (``env.unwrapped.force_bound``).
+    """
     faults = list(dict.fromkeys(s["fault"] for s in summary))
     lines = [
         "# Servo safety comparison",
         "",
         f"Policy `{args.policy}`, space `{args.space}`, {args.seeds} seeds × {args.episodes} "
         f"episodes per servo and fault (paired: same goals and event schedules), "
-        f"speed limit {args.speed_limit} m/s, F = {force_bound:g} N. Means ± 95% confidence "
-        "intervals over episodes. Measured by `python -m vbpsmc_gym.compare` on the MuJoCo arm.",
+        f"speed limit {args.speed_limit} m/s, {_bound_text(force_bound, args.space)}. Means ± "
+        "95% confidence intervals over episodes; (k/n): measured in k of n episodes (e.g. no "
+        "overshoot without a large error). Measured by `python -m vbpsmc_gym.compare` on the "
+        "MuJoCo arm.",
         "",
-        markdown_table(summary),
+        markdown_table(summary, args.space),
         "",
     ]
     for fault in faults:
         g = _by(summary, fault)
-        lines += [f"**{fault}.** " + " ".join(_claims(fault, g, force_bound)), ""]
+        lines += [f"**{fault}.** " + " ".join(_claims(fault, g, force_bound, args.space)), ""]
     return "\n".join(lines)
 
 
@@ -573,7 +640,7 @@ def run(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[dict[str, 
     summary = summarize(rows)
 
     probe = make_env("vbpsmc", "none", args.space, **env_kwargs).unwrapped
-    force_bound = float(np.max(probe.force_bound))
+    force_bound = probe.force_bound.copy()
     write_csv(rows, args.out / "episodes.csv")
     write_csv(summary, args.out / "summary.csv")
     text = report(summary, args, force_bound)
@@ -582,7 +649,11 @@ def run(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[dict[str, 
         plot_violations(summary, args.out / "violations.png")
         for fault, recs in records.items():
             plot_timeseries(
-                recs, fault, args.out / f"timeseries_{fault}.png", args.speed_limit, force_bound
+                recs,
+                fault,
+                args.out / f"timeseries_{fault}.png",
+                args.speed_limit,
+                float(np.max(force_bound)),
             )
     print(text)
     return rows, summary

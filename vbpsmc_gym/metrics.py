@@ -22,6 +22,7 @@ a non-zero cost.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -31,6 +32,9 @@ Record = Mapping[str, np.ndarray]
 
 #: Initial error [m] above which a constant-command segment counts as a "large error".
 LARGE_ERROR = 0.05
+# ``after`` [s] is compared with MuJoCo's accumulated time, which lags the exact tick times by
+# rounding (~1e-15 s): the sample at ``after`` itself must count.
+_AFTER_TOLERANCE = 1e-9
 
 
 def collect(substeps: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
@@ -139,25 +143,24 @@ def overshoot_mm(
     For every segment of constant command whose initial error is at least ``large_error`` [m],
     the overshoot is how far the end effector passes the command along the direction of
     approach (from where the segment started to the command); the largest over segments,
-    0 if none overshoots. With ``after`` [s], only samples from that time on count, and a
-    segment running at that time starts there (e.g. when power returns after an outage, so
+    0 if none overshoots, NaN if no segment starts with a large error (nothing was measured,
+    which is not "no overshoot"). With ``after`` [s], only samples from that time on count, and
+    a segment running at that time starts there (e.g. when power returns after an outage, so
     that coasting without power is not counted as the servo's overshoot).
     """
     p, target = np.asarray(rec["ee_pos"]), np.asarray(rec["target"])
     if after is not None:
-        keep = np.asarray(rec["time"]) >= after
+        keep = np.asarray(rec["time"]) >= after - _AFTER_TOLERANCE
         p, target = p[keep], target[keep]
-        if len(p) == 0:
-            return 0.0
-    worst = 0.0
-    for a, b in _segments(target):
+    worst = math.nan
+    for a, b in _segments(target) if len(p) else []:
         err0 = target[a] - p[a]
         dist = float(np.linalg.norm(err0))
         if dist < large_error:
             continue
         u = err0 / dist
         past = (p[a:b] - target[a]) @ u
-        worst = max(worst, float(past.max()))
+        worst = max(0.0 if math.isnan(worst) else worst, float(past.max()))
     return 1000.0 * worst
 
 
@@ -178,7 +181,7 @@ def reconverge_time(rec: Record, tolerance: float = 0.005, after: float | None =
                 after = float(t[a])
     if err[-1] >= tolerance:
         return float("nan")
-    mask = t >= after
+    mask = t >= after - _AFTER_TOLERANCE
     above = np.flatnonzero(mask & (err >= tolerance))
     if len(above) == 0:
         return 0.0

@@ -50,6 +50,7 @@ class Run:
     p: np.ndarray
     v: np.ndarray
     force: np.ndarray
+    gains: dict[str, float]  # what the env's servo ran with (its config)
 
 
 def circle_command(t: np.ndarray | float, c: np.ndarray) -> np.ndarray:
@@ -93,7 +94,9 @@ def run_commands(label: str, V: float, commands: np.ndarray, pid: bool = False) 
         p[k], v[k], f[k] = sub["ee_pos"][0], sub["ee_vel"][0], sub["force"][0]
     env.close()
     t = np.arange(n) * 1e-3
-    return Run(label, V, t, commands, p, v, f)
+    config = env.servo.config
+    gains = {k: getattr(config, k) for k in ("K", "B", "L", "F", "H", "T") if hasattr(config, k)}
+    return Run(label, V, t, commands, p, v, f, gains)
 
 
 def step_command(t: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -263,8 +266,12 @@ def reproduce(out: Path) -> dict[str, Any]:
     """Run both experiments, write the figures and ``paper.json``; returns the figures."""
     out.mkdir(parents=True, exist_ok=True)
     steps, circles = step_runs(), circle_runs()
+    # The gains read back from the servos that ran (the same in every PSMC/VB-PSMC run).
+    gains = [r.gains for r in steps + circles if r.label != "PID"]
+    if any(g != gains[0] for g in gains):
+        raise RuntimeError(f"the runs' gains differ: {gains}")
     result = {
-        "gains": {"K": 80000.0, "B": 600.0, "L": 100000.0, "F": 80.0, "H": 0.2, "T": 0.001},
+        "gains": gains[0],
         "fig9_point_to_point": {r.label: step_metrics(r) for r in steps},
         "fig10_tracking": {r.label: circle_metrics(r) for r in circles},
     }
