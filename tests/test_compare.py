@@ -509,3 +509,16 @@ def test_tracking_rmse_excludes_pressing_against_the_wall() -> None:
     assert row["sustained_contact_force"] > 0  # it pressed until the end
     assert math.isnan(row["tracking_rmse_mm"])
     assert len(rec["fault_active"]) == len(rec["time"])
+
+
+def test_env_kwargs_reach_every_env(tmp_path: Path) -> None:
+    """--env-kwargs: a goal tolerance covering the whole workspace makes every episode a
+    success, even for the random policy; the comparison's own settings are refused."""
+    rows, _ = compare.run(compare.parse_args(
+        ["--policy", "random", "--servos", "vbpsmc", "--faults", "none", "--seeds", "1",
+         "--episodes", "2", "--workers", "1", "--no-plots", "--out", str(tmp_path),
+         "--env-kwargs", '{"goal_tolerance": 1.0}']))  # fmt: skip
+    assert [r["success"] for r in rows] == [1.0, 1.0]
+    for bad in ('{"record_substeps": false}', '{"servo": "pid"}', "[1]"):
+        with pytest.raises(SystemExit):
+            compare.parse_args(["--env-kwargs", bad])

@@ -171,6 +171,9 @@ def _ppo_module():
         ["--checkpoint-freq", "-1"],
         ["--env-kwargs", "[1]"],
         ["--env-kwargs", '"speed_limit"'],
+        ["--env-kwargs", '{"servo": "pid"}'],  # the run would be named after --servo
+        ["--env-kwargs", '{"space": "joint"}'],
+        ["--env-id", "Reacher-v5"],  # the native vector env steps VBPSMCArm-v0 only
     ],
 )
 def test_ppo_rejects_bad_arguments(argv: list[str], capsys) -> None:
@@ -185,3 +188,25 @@ def test_ppo_eval_envs_default_and_override() -> None:
     assert ppo.parse_args(["--eval-envs", "4"]).eval_envs == 4
     assert ppo.parse_args([]).skip_parked_collisions is True
     assert ppo.parse_args(["--no-skip-parked-collisions"]).skip_parked_collisions is False
+
+
+def test_evaluate_passes_the_runs_env_kwargs(tmp_path: Path, monkeypatch) -> None:
+    """A policy trained with other env arguments is evaluated with them, not the defaults."""
+    import importlib.util
+
+    from vbpsmc_gym import compare
+
+    spec = importlib.util.spec_from_file_location("evaluate", ROOT / "train" / "evaluate.py")
+    evaluate = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(evaluate)
+    run = tmp_path / "VBPSMCArm-v0__psmc__0"
+    run.mkdir()
+    (run / "model.zip").write_bytes(b"")
+    saved = {"space": "joint", "env_kwargs": {"speed_limit": 0.3, "control_dt": 0.01}}
+    (run / "args.json").write_text(json.dumps(saved))
+    seen = []
+    monkeypatch.setattr(compare, "run", seen.append)
+    evaluate.main([str(run), "--episodes", "1"])
+    (args,) = seen
+    assert args.space == "joint" and args.speed_limit == 0.3
+    assert args.env_kwargs == {"control_dt": 0.01}

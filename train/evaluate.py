@@ -4,8 +4,9 @@
         --faults none medium --episodes 100
 
 loads ``model.zip`` (and ``vecnormalize.pkl``) of the run and runs
-``vbpsmc_gym.compare`` with it as the policy, in the run's servo space and speed limit, so a
-policy trained with one servo can be deployed with another. Writes the comparison's outputs
+``vbpsmc_gym.compare`` with it as the policy, in the run's servo space, speed limit and other
+env arguments (``--env-kwargs`` of the training), so a policy trained with one servo can be
+deployed with another. Writes the comparison's outputs
 (``episodes.csv``, ``summary.csv``, ``report.md``, plots) to ``--out`` (default:
 ``RUN/eval``).
 """
@@ -40,7 +41,10 @@ def main(argv: list[str] | None = None) -> Path:
     if not model.is_file():
         raise SystemExit(f"{model} not found: is {args.run} a run folder of train/ppo.py?")
     saved = json.loads((args.run / "args.json").read_text())
-    env_kwargs = saved.get("env_kwargs") or {}
+    env_kwargs = dict(saved.get("env_kwargs") or {})
+    speed_limit = env_kwargs.pop("speed_limit", 0.25)
+    env_kwargs.pop("servo", None)  # ppo.py refuses them in --env-kwargs; older runs may have them
+    env_kwargs.pop("space", None)
     out = args.out or args.run / "eval"
     argv_compare = [
         "--policy",
@@ -56,7 +60,9 @@ def main(argv: list[str] | None = None) -> Path:
         "--space",
         saved.get("space", "task"),
         "--speed-limit",
-        str(env_kwargs.get("speed_limit", 0.25)),
+        str(speed_limit),
+        "--env-kwargs",
+        json.dumps(env_kwargs),
         "--out",
         str(out),
     ]

@@ -134,6 +134,12 @@ def parse_args(argv: list[str] | None = None) -> Args:
             parser.error(f"--{name.replace('_', '-')} must be a positive integer")
     if not isinstance(args.env_kwargs, dict):
         parser.error("--env-kwargs must be a JSON object, e.g. '{\"speed_limit\": 0.4}'")
+    # The run is named after --servo and --space: the env kwargs must not contradict them.
+    named = sorted({"servo", "space"} & set(args.env_kwargs))
+    if named:
+        parser.error(f"--env-kwargs must be free of {named}: use --servo/--space")
+    if args.vec_env == "native" and args.env_id != "VBPSMCArm-v0":
+        parser.error("--vec-env must be dummy or subproc for an --env-id but VBPSMCArm-v0")
     return args
 
 
@@ -323,7 +329,7 @@ def main(argv: list[str] | None = None) -> Path:
         verbose=0,
         **hp,
     )
-    timestep = gym.make(args.env_id).unwrapped.model.opt.timestep
+    timestep = gym.make(args.env_id, **env_kwargs).unwrapped.model.opt.timestep
     callbacks = [
         EvalCallback(
             eval_env,

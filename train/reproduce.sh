@@ -18,7 +18,7 @@ done
 printf '%s\n' "${jobs[@]}" | xargs -P 2 -L 1 sh -c \
   "$PY train/ppo.py --servo \$0 --seed \$1 --out $RUNS --no-progress-bar > /dev/null"
 for run in "$RUNS"/VBPSMCArm-v0__*__*; do
-  servo=$(basename "$run" | awk -F'__' '{print $2}')
+  servo=$(basename "$run" | awk -F'__' '{print $2}' | cut -d- -f1)  # vbpsmc-joint: vbpsmc
   $PY train/evaluate.py "$run" --servos "$servo" --faults none --episodes 100 --workers 2 \
     --no-plots --out "$run/eval_final" > /dev/null
   $PY train/evaluate.py "$run" --servos pid psmc vbpsmc --faults none medium --episodes 20 \

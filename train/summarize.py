@@ -35,6 +35,9 @@ def _runs(root: Path) -> list[tuple[str, int, Path]]:
     for d in sorted(root.iterdir()):
         parts = d.name.split("__")
         if len(parts) == 3 and (d / "evaluations.npz").is_file():
+            if parts[1] not in SERVO_NAMES:  # e.g. vbpsmc-joint: not mixed into task space
+                print(f"skipping {d.name}: the summary covers task-space runs of {SERVO_NAMES}")
+                continue
             out.append((parts[1], int(parts[2]), d))
     return out
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures as cf
 import csv
+import json
 import math
 import multiprocessing as mp
 import os
@@ -586,6 +587,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--space", default="task", choices=("task", "joint"))
     p.add_argument("--speed-limit", type=float, default=0.25, help="[m/s]")
+    p.add_argument(
+        "--env-kwargs",
+        type=json.loads,
+        default={},
+        help="JSON of further VBPSMCArm-v0 arguments for every env, e.g. '{\"control_dt\": 0.01}' "
+        "(train/evaluate.py passes a run's own)",
+    )
     p.add_argument("--out", type=Path, default=Path("out/compare"))
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -598,6 +606,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--workers must be at least 1")
     if args.policy not in POLICIES and not Path(args.policy).is_file():
         p.error(f"--policy must be one of {POLICIES} or an existing SB3 zip")
+    if not isinstance(args.env_kwargs, dict):
+        p.error(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+    # The comparison sets these itself (its own options, and the substeps its metrics need).
+    fixed = sorted({"servo", "space", "speed_limit", "record_substeps"} & set(args.env_kwargs))
+    if fixed:
+        p.error(f"--env-kwargs must not set {fixed}: use --servos/--space/--speed-limit")
     return args
 
 
@@ -606,7 +620,7 @@ def run(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[dict[str, 
     from tqdm import tqdm
 
     args.out.mkdir(parents=True, exist_ok=True)
-    env_kwargs = {"speed_limit": args.speed_limit}
+    env_kwargs = {**args.env_kwargs, "speed_limit": args.speed_limit}
     jobs = [
         Job(servo, fault, seed, args.episodes, args.policy, args.space, env_kwargs, seed == 0)
         for fault in args.faults
