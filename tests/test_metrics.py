@@ -402,3 +402,12 @@ def test_summarize_passes_after_to_overshoot_and_reconvergence() -> None:
     # Re-convergence (5 mm): last error above it at index 4 (50 mm): t = 5 ms.
     assert whole["reconverge_time"] == pytest.approx(5 * DT)
     assert late["reconverge_time"] == pytest.approx(2 * DT)
+
+
+def test_reconverge_time_large_error_threshold_is_inclusive() -> None:
+    """A segment starting exactly LARGE_ERROR away is the last large error: timed from it."""
+    xs = [0.0, 0.0, 0.0, 0.0, 0.02, 0.04, 0.05, 0.05]
+    target = np.vstack([const([0.0, 0.0], 3), const([metrics.LARGE_ERROR, 0.0], 5)])
+    rec = record(ee_pos=line_x(xs), target=target)
+    # from index 3 (error 0.05) the error is >= 5 mm up to index 5: 3 ticks
+    assert metrics.reconverge_time(rec) == pytest.approx(3 * DT)
