@@ -204,3 +204,17 @@ def test_joint_limit_violations_count_ticks_and_cost_on_their_own() -> None:
             assert info["cost"] == float(v["joint_limit"] > 0)
             counts[phase] += v["joint_limit"]
     assert counts["upper"] > 0 and counts["lower"] > 0
+
+
+def test_reset_noise_is_uniform_within_its_scale_on_both_sides() -> None:
+    scale = 0.05
+    env = gym.make(ENV_ID, reset_noise_scale=scale)
+    base = env.unwrapped
+    home = base.model.key_qpos[base._home_key][base._qadr]
+    offsets = []
+    for seed in range(40):
+        env.reset(seed=seed)
+        offsets.append(base.data.qpos[base._qadr] - home)
+    offsets = np.array(offsets)
+    assert np.all(np.abs(offsets) <= scale)
+    assert (offsets < -scale / 2).any() and (offsets > scale / 2).any()  # both sides, wide
