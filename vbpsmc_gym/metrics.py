@@ -152,16 +152,15 @@ def overshoot_mm(
     if after is not None:
         keep = np.asarray(rec["time"]) >= after - _AFTER_TOLERANCE
         p, target = p[keep], target[keep]
-    worst = math.nan
-    for a, b in _segments(target) if len(p) else []:
+        if len(p) == 0:
+            return math.nan
+    passes = []  # per segment with a large initial error: how far past the command [m]
+    for a, b in _segments(target):
         err0 = target[a] - p[a]
         dist = float(np.linalg.norm(err0))
-        if dist < large_error:
-            continue
-        u = err0 / dist
-        past = (p[a:b] - target[a]) @ u
-        worst = max(0.0 if math.isnan(worst) else worst, float(past.max()))
-    return 1000.0 * worst
+        if dist >= large_error:
+            passes.append(float(((p[a:b] - target[a]) @ (err0 / dist)).max()))
+    return 1000.0 * max(0.0, *passes) if passes else math.nan
 
 
 def reconverge_time(rec: Record, tolerance: float = 0.005, after: float | None = None) -> float:
