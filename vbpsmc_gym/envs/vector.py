@@ -353,10 +353,15 @@ class VBPSMCArmVectorEnv(VectorEnv):
             if len(seeds) != self.num_envs:
                 raise ValueError(f"expected {self.num_envs} seeds, got {len(seeds)}")
         obs, arm_infos = self._reset_arms(seeds, [options] * self.num_envs)
-        infos: dict[str, Any] = {}
-        for i, info in enumerate(arm_infos):
+        return obs, self._merge_infos({}, dict(enumerate(arm_infos)))
+
+    def _merge_infos(
+        self, infos: dict[str, Any], arm_infos: dict[int, dict[str, Any]]
+    ) -> dict[str, Any]:
+        """``infos`` with the single arms' ``arm_infos[i]`` batched in (Gymnasium's masks)."""
+        for i, info in arm_infos.items():
             infos = self._add_info(infos, info, i)
-        return obs, infos
+        return infos
 
     def _reset_arms(
         self, seeds: Sequence[int | None], options: Sequence[dict[str, Any] | None]
@@ -494,17 +499,14 @@ class VBPSMCArmVectorEnv(VectorEnv):
         infos = with_masks(infos)
         if not np.count_nonzero(mask):  # every arm reset: only the reset infos, as SyncVectorEnv
             infos = {}
-        for i, info in r.reset_infos.items():
-            infos = self._add_info(infos, info, i)
+        infos = self._merge_infos(infos, r.reset_infos)
 
         obs, done = r.obs, r.terminated | r.truncated
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and np.count_nonzero(done):
             # Gymnasium's SAME_STEP: the final observation and info of the ended episodes go
             # to info["final_obs"] / info["final_info"], the reset ones take their place.
             final_obs, arm_infos = self._reset_done(done, obs)
-            reset_infos: dict[str, Any] = {}
-            for i, info in arm_infos.items():
-                reset_infos = self._add_info(reset_infos, info, i)
+            reset_infos = self._merge_infos({}, arm_infos)
             infos = {**reset_infos, "final_obs": final_obs, "_final_obs": done.copy(),
                      "final_info": infos, "_final_info": done.copy()}  # fmt: skip
         elif self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
