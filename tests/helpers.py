@@ -21,3 +21,9 @@ def assert_same(a: Any, b: Any, path: str = "") -> None:
         np.testing.assert_array_equal(a, b, err_msg=path, strict=True)
     else:
         assert type(a) is type(b) and (a == b or (a != a and b != b)), f"{path}: {a!r} != {b!r}"
+
+
+def aggressive(env: Any) -> np.ndarray:
+    """Command the goal at once and hold it (an over-eager policy)."""
+    base = env.unwrapped
+    return np.clip(base.action_for(base.goal), -1, 1)

@@ -21,7 +21,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
-from helpers import assert_same
+from helpers import aggressive, assert_same
 
 import vbpsmc_gym  # noqa: F401  (registers the env)
 from vbpsmc_gym import metrics
@@ -61,12 +61,6 @@ def make(servo: str = "vbpsmc", record: bool = True, **kw: Any) -> gym.Env:
 
 def wrapped(name: str, servo: str = "vbpsmc", record: bool = True) -> gym.Env:
     return FACTORIES[name](make(servo, record))
-
-
-def aggressive(env: gym.Env) -> np.ndarray:
-    """Command the goal at once and hold it (an over-eager policy)."""
-    base = env.unwrapped
-    return np.clip(base.action_for(base.goal), -1, 1)
 
 
 def random_actions(n: int = 200, seed: int = 123) -> np.ndarray:

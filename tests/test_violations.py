@@ -15,6 +15,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import aggressive
 
 import vbpsmc_gym  # noqa: F401
 from vbpsmc_gym.faults import ContactObstacle, PowerLoss, SensorNoise, apply_faults
@@ -26,11 +27,9 @@ ENV_ID = "VBPSMCArm-v0"
 def aggressive_episode(env: gym.Env, seed: int = 0, steps: int = 200) -> list[dict]:
     """Command the goal at once (a large error: fast, saturated servos); the infos."""
     env.reset(seed=seed)
-    base = env.unwrapped
     infos = []
     for _ in range(steps):
-        action = np.clip(base.action_for(base.goal), -1, 1)
-        *_, terminated, truncated, info = env.step(action)
+        *_, terminated, truncated, info = env.step(aggressive(env))
         infos.append(info)
         if terminated or truncated:
             break
