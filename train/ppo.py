@@ -36,6 +36,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
 
 import vbpsmc_gym  # registers VBPSMCArm-v0
+from vbpsmc_gym.compare import check_env_kwargs
 from vbpsmc_gym.envs.arm import SPACES
 from vbpsmc_gym.sb3 import make_sb3_vec_env
 from vbpsmc_gym.servos import SERVOS
@@ -132,12 +133,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
         value = getattr(args, name)
         if value is not None and value < 1:
             parser.error(f"--{name.replace('_', '-')} must be a positive integer")
-    if not isinstance(args.env_kwargs, dict):
-        parser.error("--env-kwargs must be a JSON object, e.g. '{\"speed_limit\": 0.4}'")
     # The run is named after --servo and --space: the env kwargs must not contradict them.
-    named = sorted({"servo", "space"} & set(args.env_kwargs))
-    if named:
-        parser.error(f"--env-kwargs must be free of {named}: use --servo/--space")
+    check_env_kwargs(parser, args.env_kwargs, ("servo", "space"), "--servo/--space")
     if args.vec_env == "native" and args.env_id != "VBPSMCArm-v0":
         parser.error("--vec-env must be dummy or subproc for an --env-id but VBPSMCArm-v0")
     return args

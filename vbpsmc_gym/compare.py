@@ -606,13 +606,30 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--workers must be at least 1")
     if args.policy not in POLICIES and not Path(args.policy).is_file():
         p.error(f"--policy must be one of {POLICIES} or an existing SB3 zip")
-    if not isinstance(args.env_kwargs, dict):
-        p.error(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
     # The comparison sets these itself (its own options, and the substeps its metrics need).
-    fixed = sorted({"servo", "space", "speed_limit", "record_substeps"} & set(args.env_kwargs))
-    if fixed:
-        p.error(f"--env-kwargs must not set {fixed}: use --servos/--space/--speed-limit")
+    check_env_kwargs(
+        p, args.env_kwargs, ("servo", "space", "speed_limit", "record_substeps"),
+        "--servos/--space/--speed-limit",
+    )  # fmt: skip
     return args
+
+
+def check_env_kwargs(
+    parser: argparse.ArgumentParser, env_kwargs: Any, reserved: Sequence[str], flags: str
+) -> None:
+    """A parser error unless ``--env-kwargs`` is a JSON object free of ``reserved`` keys.
+
+    For the command-line tools that take env arguments beside their own options (``flags``,
+    which set the reserved keys), here and in ``train/ppo.py``.
+    """
+    if not isinstance(env_kwargs, dict):
+        parser.error(
+            "--env-kwargs must be a JSON object, e.g. '{\"control_dt\": 0.01}', "
+            f"got {env_kwargs!r}"
+        )
+    taken = sorted(set(reserved) & set(env_kwargs))
+    if taken:
+        parser.error(f"--env-kwargs must be free of {taken}: use {flags}")
 
 
 def run(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
