@@ -28,3 +28,18 @@ def unlimited_model(tmp_path: Path) -> Path:
     path = tmp_path / "unlimited.xml"
     path.write_text(xml)
     return path
+
+
+@pytest.fixture
+def sized_model(tmp_path: Path):
+    """A factory: the arm's MJCF with MuJoCo's arena set by hand, ``<size memory=...>``."""
+    from vbpsmc_gym.assets import model_path
+
+    def make(memory: str) -> Path:
+        xml = Path(model_path()).read_text()
+        assert "<size" not in xml  # the shipped model lets MuJoCo size its arena
+        path = tmp_path / f"memory_{memory}.xml"
+        path.write_text(xml.replace("<statistic", f'<size memory="{memory}"/>\n  <statistic', 1))
+        return path
+
+    return make

@@ -11,6 +11,7 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+import json
 import math
 import re
 import subprocess
@@ -859,6 +860,91 @@ def test_unstable_simulation_terminates(space: str, unlimited_model: Path) -> No
     *_, info = env.step(obs[6:8])
     assert info["sim_unstable"] is False
     env.close()
+
+
+# ----------------------------------------------------------- MuJoCo running out of arena memory
+def test_the_shipped_model_lets_mujoco_size_its_arena() -> None:
+    from vbpsmc_gym.assets import model_path
+    from vbpsmc_gym.envs.arm import _small_arena
+
+    env = gym.make(ENV_ID).unwrapped
+    assert _small_arena(str(model_path()), env.model) is None
+    assert env.python_loop_reason is None and env.unwrapped._fused
+
+
+def test_an_arena_at_least_mujocos_own_keeps_the_compiled_loop(sized_model) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env = gym.make(ENV_ID, model_file=str(sized_model("20M"))).unwrapped
+    assert env.python_loop_reason is None and env._fused
+
+
+def test_a_smaller_arena_warns_and_steps_in_python(sized_model) -> None:
+    with pytest.warns(RuntimeWarning, match=r"arena of 1048576 bytes.*1 kHz loop in Python"):
+        env = gym.make(ENV_ID, model_file=str(sized_model("1M"))).unwrapped
+    assert not env._fused and "less than the" in env.python_loop_reason
+    env.reset(seed=0)
+    *_, info = env.step(np.zeros(2, np.float32))  # 1 MB is plenty for this arm
+    assert not info["sim_unstable"]
+
+
+# A contact on an arena too small for it: MuJoCo's out-of-memory error ends the process inside
+# the compiled loop, and raises mujoco.FatalError in the Python one, which the env steps such
+# models with; constraints MuJoCo leaves out for want of memory are reported.
+_OUT_OF_MEMORY = """
+import json, sys, warnings
+import gymnasium as gym, mujoco, numpy as np
+import vbpsmc_gym
+
+loop, paths = sys.argv[1], sys.argv[2:]
+counts = {"fatal": 0, "stepped": 0, "left_out": 0}
+for path in paths:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        env = gym.make("VBPSMCArm-v0", model_file=path).unwrapped
+    assert not env._fused, path  # the env's own choice for these models
+    env._fused = loop == "compiled"
+    try:
+        env.reset(seed=0)
+        forearm = env.data.geom_xpos[env.model.geom("forearm").id, :2].copy()
+        env.place_obstacle(forearm)  # onto the arm: its contacts need more of the arena
+    except mujoco.FatalError:  # the bindings' own calls
+        continue
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            for _ in range(5):
+                env.step(np.zeros(2))
+        counts["stepped"] += 1
+        counts["left_out"] += any("left some out" in str(w.message) for w in caught)
+    except mujoco.FatalError:
+        counts["fatal"] += 1
+        try:
+            env.step(np.zeros(2))
+        except RuntimeError as err:
+            assert "reset" in str(err)
+        else:
+            raise AssertionError("stepped on after a FatalError")
+        env.reset(seed=1)  # recovers
+        env.step(np.zeros(2))
+print(json.dumps(counts))
+"""
+
+
+def test_running_out_of_arena_memory_raises_instead_of_ending_the_process(
+    sized_model,
+) -> None:
+    paths = [str(sized_model(str(memory))) for memory in range(1500, 4100, 100)]  # bytes
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    python = subprocess.run([sys.executable, "-c", _OUT_OF_MEMORY, "python", *paths],
+                            capture_output=True, text=True, env=env, timeout=120)  # fmt: skip
+    assert python.returncode == 0, python.stderr[-2000:]
+    counts = json.loads(python.stdout.strip().splitlines()[-1])
+    assert counts["fatal"] >= 1 and counts["left_out"] >= 1 and counts["stepped"] >= 1, counts
+    # Why: the compiled loop on the same models, where MuJoCo's handler ends the process.
+    compiled = subprocess.run([sys.executable, "-c", _OUT_OF_MEMORY, "compiled", *paths],
+                              capture_output=True, text=True, env=env, timeout=120)  # fmt: skip
+    assert compiled.returncode != 0 and "out of memory" in compiled.stdout + compiled.stderr
 
 
 def test_step_before_reset_raises() -> None:

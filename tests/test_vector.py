@@ -515,3 +515,14 @@ def test_parallel_kernel_claims_each_active_arm_once(threads: int) -> None:
         np.testing.assert_allclose(times[active], k * step, rtol=0, atol=1e-12)
         assert np.all(times[~active] == 0.0)
     env.close()
+
+
+def test_a_model_the_single_env_steps_in_python_is_refused(sized_model) -> None:
+    path = str(sized_model("1M"))  # an arena below MuJoCo's own sizing (test_env.py)
+    with pytest.warns(RuntimeWarning), pytest.raises(ValueError, match="SyncVectorEnv"):
+        gym.make_vec("VBPSMCArm-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                     model_file=path)  # fmt: skip
+    with pytest.warns(RuntimeWarning, match="Python"):  # the single envs take it
+        sync = gym.make_vec("VBPSMCArm-v0", num_envs=2, vectorization_mode="sync", model_file=path)
+    sync.reset(seed=0)
+    sync.step(sync.action_space.sample())

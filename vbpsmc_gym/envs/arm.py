@@ -89,6 +89,35 @@ def _as_action(action: Any) -> np.ndarray:
     return array
 
 
+# MuJoCo's warnings for constraints and contacts left out of a step (its arena was full).
+_ARENA_FULL = (int(mujoco.mjtWarning.mjWARN_CNSTRFULL), int(mujoco.mjtWarning.mjWARN_CONTACTFULL))
+# <size> attributes that bound MuJoCo's arena (its constraints, contacts and stack); -1: unset.
+_ARENA_SIZES = ("memory", "nstack", "njmax", "nconmax")
+
+
+def _small_arena(path: str, model: mujoco.MjModel) -> str | None:
+    """Why ``model`` (compiled from ``path``) may run out of arena memory, or ``None``.
+
+    MuJoCo sizes the arena of a model whose ``<size>`` leaves ``memory``, ``nstack``,
+    ``njmax`` and ``nconmax`` unset itself, generously (13.6 MB for the arm, whose contacts
+    with the obstacle use ~4 KB). A smaller arena set by hand can run out when contacts
+    appear: MuJoCo then raises an *error*, which the compiled loop cannot turn into an
+    exception (``_mjcall``), so such a model is stepped by the Python loop instead.
+    """
+    spec = mujoco.MjSpec.from_file(path)
+    if all(getattr(spec, name) == -1 for name in _ARENA_SIZES):
+        return None
+    for name in _ARENA_SIZES:
+        setattr(spec, name, -1)
+    default = spec.compile().narena
+    if model.narena >= default:
+        return None
+    return (
+        f"{path}'s <size> gives MuJoCo an arena of {model.narena} bytes, less than the "
+        f"{default} it would size itself"
+    )
+
+
 def _check_servo_T(servo: Servo, timestep: float) -> None:
     """Raise ``ValueError`` unless the servo's sampling period is the model's timestep."""
     if not math.isclose(servo.config.T, timestep, rel_tol=1e-12):
@@ -194,7 +223,15 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
       ``RuntimeError`` without a display, see :func:`vbpsmc_gym.has_display`);
       ``width``/``height`` of the frames [pixels] (ints, 480 x 480 by default, at most the
       model's offscreen framebuffer, ``<visual><global offwidth/offheight>``: 640 x 480).
-    - ``model_file``: path of an alternative MJCF model with the same names.
+    - ``model_file``: path of an alternative MJCF model with the same names. Where its
+      ``<size>`` makes MuJoCo's arena smaller than MuJoCo would size it (``memory``,
+      ``nstack``, ``njmax``, ``nconmax``), the env warns (``RuntimeWarning``) and steps its
+      1 kHz loop in Python, about 2.7x slower. Where such an arena runs out (contacts need
+      more of it), MuJoCo leaves constraints out, which the env then reports with a
+      ``RuntimeWarning``, or raises an *error*: that would end the process inside the
+      compiled loop, but through the bindings it raises ``mujoco.FatalError`` (the env then
+      needs a ``reset``).
+      ``python_loop_reason`` says why an env runs the Python loop (``None``: it does not).
     - ``skip_parked_collisions``: turn MuJoCo's collision detection off (``mjDSBL_CONTACT`` in
       ``model.opt.disableflags``) while the obstacle is parked out of reach, and on again while
       :meth:`place_obstacle` has placed it (default ``False``). The arm's geoms collide with
@@ -265,9 +302,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if model_file is not None and not isinstance(model_file, str | os.PathLike):
             raise TypeError(f"model_file must be a path (str or os.PathLike), got {model_file!r}")
 
-        self.model = mujoco.MjModel.from_xml_path(
-            str(model_path() if model_file is None else model_file)
-        )
+        path = str(model_path() if model_file is None else model_file)
+        self.model = mujoco.MjModel.from_xml_path(path)
         # The frames are rendered into the model's offscreen framebuffer: a larger frame would
         # fail only at the first render().
         frame = self.model.vis.global_
@@ -345,8 +381,26 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
 
         self._warning_ids = np.array(_WARNINGS, dtype=np.int64)
         # One compiled call per env step runs all the ticks (see _mjcall); the Python-level
-        # loop remains for a MuJoCo whose C library cannot be located.
-        self._fused = _mjcall.STEP1 != 0 and _mjcall.STEP2 != 0
+        # loop remains for a MuJoCo whose C library cannot be located, and for a model whose
+        # arena MuJoCo could exhaust: its out-of-memory error would end the process inside
+        # the compiled loop, while through the bindings it raises mujoco.FatalError.
+        if _mjcall.STEP1 == 0 or _mjcall.STEP2 == 0:  # pragma: no cover - another wheel layout
+            reason: str | None = "MuJoCo's C library was not found"
+        else:  # the shipped model has no <size>: MuJoCo sizes its arena
+            reason = None if model_file is None else _small_arena(path, self.model)
+        #: Why the env steps with the Python loop (None: it runs the compiled one).
+        self.python_loop_reason = reason
+        self._fused = reason is None
+        if not self._fused:
+            warnings.warn(
+                f"{reason}: this env steps its 1 kHz loop in Python, about "
+                "2.7x slower, where MuJoCo's errors (such as running out of arena memory) "
+                "raise mujoco.FatalError instead of ending the process, and constraints MuJoCo "
+                "leaves out for want of memory are reported. For the compiled loop, leave "
+                "<size memory> unset or at least as large",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         self._jacp = np.zeros((2, len(JOINTS)))
         self._obs = np.zeros(self.observation_space.shape)
         self._proxy = np.zeros(2)
@@ -722,6 +776,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         return address
 
+    def _arena_full(self) -> int:
+        """How often MuJoCo has left constraints or contacts out for want of arena memory."""
+        number = self._warning_number
+        return int(number[_ARENA_FULL[0]]) + int(number[_ARENA_FULL[1]])
+
     def _warning_count(self) -> int:
         number = self._warning_number
         return sum(int(number[w]) for w in _WARNINGS)
@@ -1016,7 +1075,20 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._fused:
             kern.run_row(self._ctx)
         else:
-            self._run_substeps_python()
+            full = self._arena_full()
+            try:
+                self._run_substeps_python()
+            except mujoco.FatalError:
+                self._needs_reset = True  # the step stopped half-way: MjData is inconsistent
+                raise
+            if self._arena_full() != full:
+                warnings.warn(
+                    f"MuJoCo ran out of arena memory for constraints at t = {self.data.time:.3f} "
+                    "s and left some out (mjWARN_CNSTRFULL/mjWARN_CONTACTFULL): contacts may "
+                    "have been missed; increase <size memory> in the model",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
         obs = self._obs
         (speed_max, force_max, ratio_max, _, _, _, _, contact_max, unstable, n_done, _, rate, _, _,
          dist) = self._stats.tolist()  # fmt: skip

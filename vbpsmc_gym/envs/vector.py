@@ -239,7 +239,9 @@ class VBPSMCArmVectorEnv(VectorEnv):
         **env_kwargs: Keywords of :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv` (every arm gets
             the same). ``render_mode="rgb_array"``: :meth:`render` returns one frame per arm,
             as ``SyncVectorEnv``; ``"human"`` is refused (a window per arm: use
-            ``SyncVectorEnv``).
+            ``SyncVectorEnv``). So is (``ValueError``) a ``model_file`` that the single env
+            would step in Python (its ``python_loop_reason``: an arena smaller than MuJoCo's
+            own sizing).
 
     Example:
         >>> import gymnasium as gym, vbpsmc_gym
@@ -276,6 +278,13 @@ class VBPSMCArmVectorEnv(VectorEnv):
             raise ValueError("autoreset_mode must be NEXT_STEP or SAME_STEP")
         self.num_envs = int(num_envs)
         self.envs = [VBPSMCArmEnv(**env_kwargs) for _ in range(self.num_envs)]
+        reason = self.envs[0].python_loop_reason
+        if reason is not None:  # every arm is made alike
+            raise ValueError(
+                f"{reason}: the vector env steps its arms in compiled code only, where MuJoCo's "
+                "errors end the process; use Gymnasium's SyncVectorEnv/AsyncVectorEnv (or "
+                "SB3's DummyVecEnv/SubprocVecEnv) of single envs, which step in Python"
+            )
         # Each arm's event wrappers, outermost first (their hooks run in that order before
         # the step and in reverse after it, as nested wrappers' steps would).
         self.faults = faults
