@@ -24,6 +24,7 @@ from llvmlite import ir
 from numba import carray, njit, types
 from numba.extending import intrinsic
 
+import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.envs._mjcall import call_model_data
 from vbpsmc_gym.servos.kernels import tick
 

@@ -42,6 +42,7 @@ from numba import njit, prange, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs.arm import VBPSMCArmEnv, _as_action
 

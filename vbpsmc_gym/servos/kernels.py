@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from numba import njit
 
+import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.servos.pid import pid_tick
 from vbpsmc_gym.servos.psmc import psmc_tick
 from vbpsmc_gym.servos.vbpsmc import vbpsmc_tick

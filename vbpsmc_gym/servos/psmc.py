@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from numba import njit
 
+import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.servos.base import PSMCConfig, Servo
 from vbpsmc_gym.servos.sat import scaled_sat
 

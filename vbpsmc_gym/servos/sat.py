@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
+
 NORMS = ("l2", "axis")
 
 
