@@ -303,6 +303,7 @@ def test_mean_ci_ignores_nan_inf_and_none() -> None:
 def synthetic_row(servo: str, fault: str, value: float, cost: float) -> dict[str, Any]:
     row = {"servo": servo, "fault": fault, "seed": 0, "episode": 0}
     row.update({m: value for m in compare.METRICS})
+    row.update({m: float(value > 2.0) for m in compare.METRICS if m in compare.BINARY})  # 0/1
     row["episode_cost"] = cost
     row["reconverge_time"] = math.nan  # never converged
     return row
@@ -329,6 +330,11 @@ def test_summarize_groups_by_servo_and_fault() -> None:
     assert pid["max_ee_speed_ci95"] == pytest.approx(4.303 * 2.0 / math.sqrt(3), rel=1e-3)
     assert pid["episode_cost_mean"] == pytest.approx(4 / 3)
     assert pid["failure_mean"] == pytest.approx(2 / 3)
+    # Rates: Wilson's interval, not t's (2 of 3 failed; success 4, 6, 8 > 2: 3 of 3).
+    assert (pid["failure_lo"], pid["failure_hi"]) == compare.wilson95(2, 3)
+    success = (pid["success_mean"], pid["success_lo"], pid["success_hi"])
+    assert success == (1.0, *compare.wilson95(3, 3))
+    assert math.isnan(pid["failure_ci95"]) and math.isnan(pid["success_ci95"])
     assert math.isnan(pid["reconverge_time_mean"]) and math.isnan(pid["reconverge_time_ci95"])
     vb = by[("vbpsmc", "power_loss")]
     assert (vb["episodes"], vb["max_ee_speed_mean"], vb["failure_mean"]) == (2, 2.0, 0.5)
@@ -522,3 +528,37 @@ def test_env_kwargs_reach_every_env(tmp_path: Path) -> None:
     for bad in ('{"record_substeps": false}', '{"servo": "pid"}', "[1]"):
         with pytest.raises(SystemExit):
             compare.parse_args(["--env-kwargs", bad])
+
+
+@pytest.mark.parametrize(
+    ("k", "n", "lo", "hi"),
+    # Wilson's score intervals (no continuity correction), Newcombe, Stat. Med. 1998, Table I.
+    [(81, 263, 0.2553, 0.3662), (15, 148, 0.0624, 0.1605), (0, 20, 0.0, 0.1611),
+     (1, 29, 0.0061, 0.1718), (29, 29, 0.8830, 1.0)],
+)  # fmt: skip
+def test_wilson95_matches_published_intervals(k: int, n: int, lo: float, hi: float) -> None:
+    got = compare.wilson95(k, n)
+    assert got == pytest.approx((lo, hi), abs=5e-5)
+    assert 0.0 <= got[0] <= k / n <= got[1] <= 1.0
+
+
+def test_wilson95_rejects_impossible_counts() -> None:
+    assert all(math.isnan(v) for v in compare.wilson95(0, 0))
+    for k, n in ((3, 2), (-1, 5)):
+        with pytest.raises(ValueError, match="k <= n"):
+            compare.wilson95(k, n)
+
+
+def test_a_rate_that_is_not_0_or_1_is_refused() -> None:
+    row = synthetic_row("pid", "none", 1.0, 0.0)
+    row["success"] = 0.5
+    with pytest.raises(ValueError, match="success must be 0 or 1"):
+        compare.summarize([row])
+
+
+def test_the_table_shows_rates_with_their_wilson_interval() -> None:
+    rows = [synthetic_row("pid", "none", v, c) for v, c in ((1.0, 0.0), (3.0, 1.0), (4.0, 2.0))]
+    table = compare.markdown_table(compare.summarize(rows))
+    lo, hi = compare.wilson95(2, 3)  # 2 of 3 failed, 2 of 3 succeeded (3.0, 4.0 > 2)
+    assert table.count(f"0.667 [{lo:.3f}, {hi:.3f}]") == 2
+    assert "0.667 ±" not in table

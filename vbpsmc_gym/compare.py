@@ -5,7 +5,9 @@ every servo under every event with paired seeds (every servo sees the same goals
 event schedule), and writes to ``--out``:
 
 * ``episodes.csv``: one row per episode (servo, fault, seed, episode and its metrics);
-* ``summary.csv``: one row per servo × fault, means with 95% confidence intervals;
+* ``summary.csv``: one row per servo × fault, means with 95% confidence intervals (Student's
+  t: ``*_ci95``, the half-width; for the 0/1 columns, failure, success and sim_unstable,
+  Wilson's score interval instead: ``*_lo``, ``*_hi``, and ``*_ci95`` NaN);
 * ``report.md``: the summary as a markdown table plus one paragraph per fault;
 * ``violations.png`` and ``timeseries_{fault}.png`` (speed, servo force and distance to the
   command of one representative episode, all servos overlaid).
@@ -64,6 +66,8 @@ METRICS: dict[str, str] = {
     "success": "-",
     "return": "-",
 }
+#: The 0/1 metrics (and "failure", derived from episode_cost): rates, with Wilson's interval.
+BINARY = ("success", "sim_unstable", "failure")
 #: Columns shown in the report's table.
 REPORT_COLUMNS = (
     "max_ee_speed",
@@ -282,6 +286,22 @@ def mean_ci(values: Sequence[float]) -> tuple[float, float, int]:
     return float(x.mean()), float(t * x.std(ddof=1) / math.sqrt(n)), n
 
 
+def wilson95(k: int, n: int) -> tuple[float, float]:
+    """Wilson's 95% score interval for a rate of ``k`` in ``n`` (within [0, 1], unlike t's).
+
+    A t interval on 0/1 values is 0 wide at 0/n and n/n, and can pass 0 or 1 otherwise.
+    """
+    if not 0 <= k <= n:
+        raise ValueError(f"need 0 <= k <= n, got k={k}, n={n}")
+    if n == 0:
+        return math.nan, math.nan
+    z2 = 1.959963984540054**2
+    p = k / n
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = math.sqrt(z2) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
 def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """One row per servo × fault: mean and 95% CI of every metric, plus the failure rate.
 
@@ -301,16 +321,26 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             # overshoot without a large error, no re-convergence), shown where not all.
             mean, ci, n = mean_ci([r[m] for r in rs])
             s[f"{m}_mean"], s[f"{m}_ci95"], s[f"{m}_n"] = mean, ci, n
+            if m in BINARY:
+                _rate(s, m, [r[m] for r in rs])
         # For the claims: the worst episode, not the mean of the peaks.
         s["max_servo_force_max"] = max(r["max_servo_force"] for r in rs)
         s["violation_force_sum"] = sum(r["violation_force"] for r in rs)
-        fails = [1.0 if r["episode_cost"] > 0 else 0.0 for r in rs]
         s["failure_mean"] = failure_rate([r["episode_cost"] for r in rs])
-        s["failure_ci95"] = mean_ci(fails)[1]
+        _rate(s, "failure", [1.0 if r["episode_cost"] > 0 else 0.0 for r in rs])
         out.append(s)
     order = {n: i for i, n in enumerate(SERVO_NAMES)}
     faults = {f: i for i, f in enumerate(dict.fromkeys(r["fault"] for r in rows))}
     return sorted(out, key=lambda s: (faults[s["fault"]], order.get(s["servo"], 99)))
+
+
+def _rate(s: dict[str, Any], name: str, values: Sequence[float]) -> None:
+    """Wilson's interval of a 0/1 column into ``s`` (``_lo``, ``_hi``; ``_ci95`` NaN)."""
+    x = [v for v in values if v is not None and math.isfinite(v)]
+    if any(v not in (0.0, 1.0) for v in x):
+        raise ValueError(f"{name} must be 0 or 1 in every episode")
+    s[f"{name}_lo"], s[f"{name}_hi"] = wilson95(int(sum(x)), len(x))
+    s[f"{name}_ci95"] = math.nan
 
 
 def _fmt(mean: float, ci: float) -> str:
@@ -330,14 +360,20 @@ def units(space: str = "task") -> dict[str, str]:
 
 
 def markdown_table(summary: list[dict[str, Any]], space: str = "task") -> str:
-    """The summary as a markdown table (mean ± 95% CI; ``(k/n)`` where measured in k of n)."""
+    """The summary as a markdown table (mean ± 95% CI, rates with Wilson's [low, high]).
+
+    ``(k/n)`` where a metric was measured in k of n episodes.
+    """
     unit = units(space)
     head = ["fault", "servo", *[f"{c} [{unit[c]}]" for c in REPORT_COLUMNS]]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s in summary:
         cells = [s["fault"], LABELS.get(s["servo"], s["servo"])]
         for c in REPORT_COLUMNS:
-            cell = _fmt(s[f"{c}_mean"], s[f"{c}_ci95"])
+            if c in BINARY and math.isfinite(s[f"{c}_mean"]):
+                cell = f"{s[f'{c}_mean']:.3f} [{s[f'{c}_lo']:.3f}, {s[f'{c}_hi']:.3f}]"
+            else:
+                cell = _fmt(s[f"{c}_mean"], s[f"{c}_ci95"])
             n = s.get(f"{c}_n", s["episodes"])
             cells.append(cell if n in (0, s["episodes"]) else f"{cell} ({n}/{s['episodes']})")
         lines.append("| " + " | ".join(cells) + " |")
@@ -458,9 +494,10 @@ def report(summary: list[dict[str, Any]], args: argparse.Namespace, force_bound:
         f"Policy `{args.policy}`, space `{args.space}`, {args.seeds} seeds × {args.episodes} "
         f"episodes per servo and fault (paired: same goals and event schedules), "
         f"speed limit {args.speed_limit} m/s, {_bound_text(force_bound, args.space)}. Means ± "
-        "95% confidence intervals over episodes; (k/n): measured in k of n episodes (e.g. no "
-        "overshoot without a large error). Measured by `python -m vbpsmc_gym.compare` on the "
-        "MuJoCo arm.",
+        "95% confidence intervals over episodes (Student's t; the failure and success rates "
+        "with Wilson's 95% score interval [low, high]); (k/n): measured in k of n episodes "
+        "(e.g. no overshoot without a large error). Measured by "
+        "`python -m vbpsmc_gym.compare` on the MuJoCo arm.",
         "",
         markdown_table(summary, args.space),
         "",
