@@ -863,13 +863,15 @@ def test_unstable_simulation_terminates(space: str, unlimited_model: Path) -> No
 
 
 # ----------------------------------------------------------- MuJoCo running out of arena memory
-def test_the_shipped_model_lets_mujoco_size_its_arena() -> None:
+def test_the_shipped_model_lets_mujoco_size_its_arena(sized_model) -> None:
     from vbpsmc_gym.assets import model_path
-    from vbpsmc_gym.envs.arm import _small_arena
+    from vbpsmc_gym.envs.arm import _arena_floor
 
     env = gym.make(ENV_ID).unwrapped
-    assert _small_arena(str(model_path()), env.model) is None
+    assert _arena_floor(str(model_path()), env.model) == env.model.narena  # no <size> in it
     assert env.python_loop_reason is None and env.unwrapped._fused
+    small = str(sized_model("1M"))  # MuJoCo's own sizing of that file: the shipped arena
+    assert _arena_floor(small, mujoco.MjModel.from_xml_path(small)) == env.model.narena
 
 
 def test_an_arena_at_least_mujocos_own_keeps_the_compiled_loop(sized_model) -> None:
@@ -880,12 +882,32 @@ def test_an_arena_at_least_mujocos_own_keeps_the_compiled_loop(sized_model) -> N
 
 
 def test_a_smaller_arena_warns_and_steps_in_python(sized_model) -> None:
-    with pytest.warns(RuntimeWarning, match=r"arena of 1048576 bytes.*1 kHz loop in Python"):
+    from vbpsmc_gym.envs.arm import PythonLoopWarning
+
+    with pytest.warns(PythonLoopWarning, match=r"arena of 1048576 bytes.*1 kHz loop in Python"):
         env = gym.make(ENV_ID, model_file=str(sized_model("1M"))).unwrapped
     assert not env._fused and "less than the" in env.python_loop_reason
     env.reset(seed=0)
     *_, info = env.step(np.zeros(2, np.float32))  # 1 MB is plenty for this arm
     assert not info["sim_unstable"]
+
+
+def test_a_replaced_model_with_a_smaller_arena_switches_to_python(sized_model) -> None:
+    from vbpsmc_gym.envs.arm import PythonLoopWarning
+
+    env = gym.make(ENV_ID).unwrapped
+    env.reset(seed=0)
+    assert env._fused
+    env.model = mujoco.MjModel.from_xml_path(str(sized_model("1M")))
+    env.data = mujoco.MjData(env.model)
+    with pytest.warns(PythonLoopWarning, match="arena of 1048576 bytes"):
+        env.reset(seed=0)
+    assert not env._fused
+    env.step(np.zeros(2, np.float32))
+    env.model = mujoco.MjModel.from_xml_path(str(vbpsmc_gym.assets.model_path()))
+    env.data = mujoco.MjData(env.model)
+    env.reset(seed=0)  # MuJoCo's own sizing again: compiled
+    assert env._fused and env.python_loop_reason is None
 
 
 # A contact on an arena too small for it: MuJoCo's out-of-memory error ends the process inside
@@ -897,15 +919,23 @@ import gymnasium as gym, mujoco, numpy as np
 import vbpsmc_gym
 
 loop, paths = sys.argv[1], sys.argv[2:]
-counts = {"fatal": 0, "stepped": 0, "left_out": 0}
+counts = {"fatal": 0, "stepped": 0, "left_out": 0, "texts": 0}
 for path in paths:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        env = gym.make("VBPSMCArm-v0", model_file=path).unwrapped
-    assert not env._fused, path  # the env's own choice for these models
-    env._fused = loop == "compiled"
+        if loop == "replaced":  # made with the shipped model, given the small one later
+            env = gym.make("VBPSMCArm-v0").unwrapped
+            env.reset(seed=0)
+            env.model = mujoco.MjModel.from_xml_path(path)
+            env.data = mujoco.MjData(env.model)
+        else:
+            env = gym.make("VBPSMCArm-v0", model_file=path).unwrapped
     try:
-        env.reset(seed=0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            env.reset(seed=0)
+        assert not env._fused, path  # the env's own choice for these models
+        env._fused = loop == "compiled"
         forearm = env.data.geom_xpos[env.model.geom("forearm").id, :2].copy()
         env.place_obstacle(forearm)  # onto the arm: its contacts need more of the arena
     except mujoco.FatalError:  # the bindings' own calls
@@ -916,7 +946,9 @@ for path in paths:
             for _ in range(5):
                 env.step(np.zeros(2))
         counts["stepped"] += 1
-        counts["left_out"] += any("left some out" in str(w.message) for w in caught)
+        texts = {str(w.message) for w in caught if "left some out" in str(w.message)}
+        counts["left_out"] += bool(texts)
+        counts["texts"] = max(counts["texts"], len(texts))  # one text: shown once
     except mujoco.FatalError:
         counts["fatal"] += 1
         try:
@@ -941,6 +973,12 @@ def test_running_out_of_arena_memory_raises_instead_of_ending_the_process(
     assert python.returncode == 0, python.stderr[-2000:]
     counts = json.loads(python.stdout.strip().splitlines()[-1])
     assert counts["fatal"] >= 1 and counts["left_out"] >= 1 and counts["stepped"] >= 1, counts
+    assert counts["texts"] == 1, counts
+    # The same with the small model given to an env made with the shipped one.
+    replaced = subprocess.run([sys.executable, "-c", _OUT_OF_MEMORY, "replaced", *paths],
+                              capture_output=True, text=True, env=env, timeout=120)  # fmt: skip
+    assert replaced.returncode == 0, replaced.stderr[-2000:]
+    assert json.loads(replaced.stdout.strip().splitlines()[-1]) == counts
     # Why: the compiled loop on the same models, where MuJoCo's handler ends the process.
     compiled = subprocess.run([sys.executable, "-c", _OUT_OF_MEMORY, "compiled", *paths],
                               capture_output=True, text=True, env=env, timeout=120)  # fmt: skip

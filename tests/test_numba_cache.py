@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -18,14 +19,20 @@ from vbpsmc_gym import _numba_cache
 PACKAGE = Path(vbpsmc_gym.__file__).resolve().parent
 
 
+# Numba code outside the kernels: the bench's empty physics, a cfunc it installs by address.
+_NOT_IN_KERNELS = {"bench.py"}
+
+
 def test_every_file_with_a_cached_kernel_is_stamped_by_all_of_them() -> None:
-    with_kernels = {
+    numba_code = {
         path.relative_to(PACKAGE).as_posix()
         for path in PACKAGE.rglob("*.py")
-        if "cache=True" in path.read_text() and path.name != "_numba_cache.py"
+        if re.search(r"@(njit|jit|intrinsic|cfunc|generated_jit|overload)\b", path.read_text())
     }
+    with_kernels = {name for name in numba_code if "cache=True" in (PACKAGE / name).read_text()}
     assert _numba_cache.INSTALLED
-    assert with_kernels and with_kernels <= set(_numba_cache.KERNEL_SOURCES)
+    # Every file whose numba code can be compiled into a cached kernel is hashed into its stamp.
+    assert with_kernels and numba_code - _NOT_IN_KERNELS == set(_numba_cache.KERNEL_SOURCES)
     n = 0
     for name in with_kernels:
         module = importlib.import_module("vbpsmc_gym." + name[:-3].replace("/", "."))
@@ -79,3 +86,10 @@ def test_an_edit_in_another_file_recompiles_the_kernel_that_inlines_it(tmp_path:
     halved, log = force()
     assert "data saved" in log
     assert abs(halved - value / 2) < 1e-9  # numba's per-file stamps would keep 80 N here
+
+
+def test_the_kernels_are_ours_through_a_symbolic_link(tmp_path: Path) -> None:
+    link = tmp_path / "linked"
+    link.symlink_to(PACKAGE / "servos", target_is_directory=True)
+    assert _numba_cache._ours(str(link / "sat.py"))
+    assert not _numba_cache._ours(str(PACKAGE / "bench.py"))

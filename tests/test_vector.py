@@ -518,11 +518,27 @@ def test_parallel_kernel_claims_each_active_arm_once(threads: int) -> None:
 
 
 def test_a_model_the_single_env_steps_in_python_is_refused(sized_model) -> None:
+    import warnings
+
+    import mujoco
+
+    from vbpsmc_gym.envs.arm import PythonLoopWarning
+
     path = str(sized_model("1M"))  # an arena below MuJoCo's own sizing (test_env.py)
-    with pytest.warns(RuntimeWarning), pytest.raises(ValueError, match="SyncVectorEnv"):
-        gym.make_vec("VBPSMCArm-v0", num_envs=2, vectorization_mode="vector_entry_point",
-                     model_file=path)  # fmt: skip
-    with pytest.warns(RuntimeWarning, match="Python"):  # the single envs take it
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PythonLoopWarning)  # refused before an arm would warn
+        with pytest.raises(ValueError, match="SyncVectorEnv"):
+            gym.make_vec("VBPSMCArm-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                         model_file=path)  # fmt: skip
+    with pytest.warns(PythonLoopWarning, match="Python"):  # the single envs take it
         sync = gym.make_vec("VBPSMCArm-v0", num_envs=2, vectorization_mode="sync", model_file=path)
     sync.reset(seed=0)
     sync.step(sync.action_space.sample())
+    # An arm given such a model later is refused when it would step.
+    native = VBPSMCArmVectorEnv(2)
+    native.reset(seed=0)
+    arm = native.envs[1]
+    arm.model = mujoco.MjModel.from_xml_path(path)
+    arm.data = mujoco.MjData(arm.model)
+    with pytest.raises(ValueError, match="compiled code only"):
+        native.step(native.action_space.sample())

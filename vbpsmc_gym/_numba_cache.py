@@ -38,7 +38,8 @@ KERNEL_SOURCES = (
     "envs/vector.py",
 )
 _PATHS = tuple(_PACKAGE / name for name in KERNEL_SOURCES)
-_KERNEL_FILES = frozenset(os.path.normcase(str(path)) for path in _PATHS)
+# Real paths on both sides: a package imported through a symbolic link is still ours.
+_KERNEL_FILES = frozenset(os.path.normcase(os.path.realpath(path)) for path in _PATHS)
 
 
 @functools.cache
@@ -56,7 +57,7 @@ def sources_digest() -> bytes:
 
 
 def _ours(py_file: str) -> bool:
-    return os.path.normcase(os.path.abspath(py_file)) in _KERNEL_FILES
+    return os.path.normcase(os.path.realpath(py_file)) in _KERNEL_FILES
 
 
 class _WholeSourceStamp:

@@ -6,9 +6,9 @@ the same file returns the same library), through their addresses. The addresses 
 arguments, so the compiled loop can be cached on disk and reused across processes.
 
 MuJoCo *errors* (not warnings) raised inside such a call are not turned into Python exceptions
-as the bindings do; MuJoCo's default handler then ends the process. The one a model can run
-into is an arena too small for its contacts, so the env steps a model whose ``<size>`` makes
-the arena smaller than MuJoCo's own sizing in Python (``VBPSMCArmEnv.python_loop_reason``);
+as the bindings do; MuJoCo's default handler then ends the process. The one the arm runs into
+in practice is an arena too small for its contacts, so the env steps a model whose ``<size>``
+makes the arena smaller than MuJoCo's own sizing in Python (``VBPSMCArmEnv.python_loop_reason``);
 divergence is a *warning*, which the loop checks.
 """
 

@@ -95,27 +95,25 @@ _ARENA_FULL = (int(mujoco.mjtWarning.mjWARN_CNSTRFULL), int(mujoco.mjtWarning.mj
 _ARENA_SIZES = ("memory", "nstack", "njmax", "nconmax")
 
 
-def _small_arena(path: str, model: mujoco.MjModel) -> str | None:
-    """Why ``model`` (compiled from ``path``) may run out of arena memory, or ``None``.
+def _arena_floor(path: str, model: mujoco.MjModel) -> int:
+    """The arena [bytes] MuJoCo sizes itself for the model file ``path`` (compiled: ``model``).
 
     MuJoCo sizes the arena of a model whose ``<size>`` leaves ``memory``, ``nstack``,
     ``njmax`` and ``nconmax`` unset itself, generously (13.6 MB for the arm, whose contacts
     with the obstacle use ~4 KB). A smaller arena set by hand can run out when contacts
     appear: MuJoCo then raises an *error*, which the compiled loop cannot turn into an
-    exception (``_mjcall``), so such a model is stepped by the Python loop instead.
+    exception (``_mjcall``), so a model with a smaller arena is stepped by the Python loop.
     """
     spec = mujoco.MjSpec.from_file(path)
     if all(getattr(spec, name) == -1 for name in _ARENA_SIZES):
-        return None
+        return model.narena
     for name in _ARENA_SIZES:
         setattr(spec, name, -1)
-    default = spec.compile().narena
-    if model.narena >= default:
-        return None
-    return (
-        f"{path}'s <size> gives MuJoCo an arena of {model.narena} bytes, less than the "
-        f"{default} it would size itself"
-    )
+    return spec.compile().narena
+
+
+class PythonLoopWarning(RuntimeWarning):
+    """An env steps its 1 kHz loop in Python (its ``python_loop_reason`` says why)."""
 
 
 def _check_servo_T(servo: Servo, timestep: float) -> None:
@@ -226,8 +224,9 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``model_file``: path of an alternative MJCF model with the same names. Where its
       ``<size>`` makes MuJoCo's arena smaller than MuJoCo would size it (``memory``,
       ``nstack``, ``njmax``, ``nconmax``), the env warns (``RuntimeWarning``) and steps its
-      1 kHz loop in Python, about 2.7x slower. Where such an arena runs out (contacts need
-      more of it), MuJoCo leaves constraints out, which the env then reports with a
+      1 kHz loop in Python, about 2.7x slower (``PythonLoopWarning``; likewise for an
+      ``env.model`` with a smaller arena given later). Where such an arena runs out (contacts
+      need more of it), MuJoCo leaves constraints out, which the env then reports with a
       ``RuntimeWarning``, or raises an *error*: that would end the process inside the
       compiled loop, but through the bindings it raises ``mujoco.FatalError`` (the env then
       needs a ``reset``).
@@ -384,23 +383,16 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         # loop remains for a MuJoCo whose C library cannot be located, and for a model whose
         # arena MuJoCo could exhaust: its out-of-memory error would end the process inside
         # the compiled loop, while through the bindings it raises mujoco.FatalError.
-        if _mjcall.STEP1 == 0 or _mjcall.STEP2 == 0:  # pragma: no cover - another wheel layout
-            reason: str | None = "MuJoCo's C library was not found"
-        else:  # the shipped model has no <size>: MuJoCo sizes its arena
-            reason = None if model_file is None else _small_arena(path, self.model)
+        # The shipped model has no <size>: MuJoCo sizes its arena (no second compile).
+        self._model_file = path
+        self._arena_min = (
+            self.model.narena if model_file is None else _arena_floor(path, self.model)
+        )
+        self._in_vector = False  # a vector env's arm: the compiled loop only
         #: Why the env steps with the Python loop (None: it runs the compiled one).
-        self.python_loop_reason = reason
-        self._fused = reason is None
-        if not self._fused:
-            warnings.warn(
-                f"{reason}: this env steps its 1 kHz loop in Python, about "
-                "2.7x slower, where MuJoCo's errors (such as running out of arena memory) "
-                "raise mujoco.FatalError instead of ending the process, and constraints MuJoCo "
-                "leaves out for want of memory are reported. For the compiled loop, leave "
-                "<size memory> unset or at least as large",
-                RuntimeWarning,
-                stacklevel=2,
-            )
+        self.python_loop_reason: str | None = None
+        self._fused = True
+        self._decide_loop(stacklevel=3)
         self._jacp = np.zeros((2, len(JOINTS)))
         self._obs = np.zeros(self.observation_space.shape)
         self._proxy = np.zeros(2)
@@ -708,6 +700,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         row never points at freed memory.
         """
         m, d, servo, c = self.model, self.data, self._servo, self._ctx
+        if self._bound[6] is not None and m is not self._bound[6]:
+            # env.model replaced: its arena decides the loop anew (before the row changes, so
+            # that a refusal leaves the row on the arrays it holds).
+            self._decide_loop(stacklevel=5)
         self._opt = m.opt  # env.model may have been replaced
         self.check_timestep()
         if d is not self._viewed:  # data was replaced: view the new one
@@ -775,6 +771,41 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                 stacklevel=3,
             )
         return address
+
+    def _decide_loop(self, stacklevel: int) -> None:
+        """Compiled loop or Python loop, for the env's current model (at creation and re-bind).
+
+        The Python loop where MuJoCo's C library was not found, or where the model's arena is
+        smaller than MuJoCo sizes it for the env's model file (``_arena_floor``): MuJoCo's
+        out-of-memory error would end the process inside the compiled loop.
+        """
+        if _mjcall.STEP1 == 0 or _mjcall.STEP2 == 0:  # pragma: no cover - another wheel layout
+            reason: str | None = "MuJoCo's C library was not found"
+        elif self.model.narena < self._arena_min:
+            reason = (
+                f"the model's <size> gives MuJoCo an arena of {self.model.narena} bytes, less "
+                f"than the {self._arena_min} it sizes itself for {self._model_file}"
+            )
+        else:
+            reason = None
+        if reason is not None and self._in_vector:
+            raise ValueError(
+                f"{reason}: the vector env steps its arms in compiled code only, where MuJoCo's "
+                "errors end the process; use Gymnasium's SyncVectorEnv/AsyncVectorEnv (or "
+                "SB3's DummyVecEnv/SubprocVecEnv) of single envs, which step in Python then"
+            )
+        if reason is not None and reason != self.python_loop_reason:
+            warnings.warn(
+                f"{reason}: this env steps its 1 kHz loop in Python, about 2.7x slower, where "
+                "MuJoCo's errors (such as running out of arena memory) raise mujoco.FatalError "
+                "instead of ending the process, and constraints MuJoCo leaves out for want of "
+                "memory are reported. For the compiled loop, leave <size memory> unset or at "
+                "least as large",
+                PythonLoopWarning,
+                stacklevel=stacklevel,
+            )
+        self.python_loop_reason = reason
+        self._fused = reason is None
 
     def _arena_full(self) -> int:
         """How often MuJoCo has left constraints or contacts out for want of arena memory."""
@@ -1081,11 +1112,12 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             except mujoco.FatalError:
                 self._needs_reset = True  # the step stopped half-way: MjData is inconsistent
                 raise
-            if self._arena_full() != full:
+            if self._arena_full() != full:  # one text: Python's filter shows it once
                 warnings.warn(
-                    f"MuJoCo ran out of arena memory for constraints at t = {self.data.time:.3f} "
-                    "s and left some out (mjWARN_CNSTRFULL/mjWARN_CONTACTFULL): contacts may "
-                    "have been missed; increase <size memory> in the model",
+                    "MuJoCo ran out of arena memory for constraints and left some out: contacts "
+                    "may have been missed (how often: env.unwrapped.data.warning[mujoco."
+                    "mjtWarning.mjWARN_CNSTRFULL].number, and mjWARN_CONTACTFULL); increase "
+                    "<size memory> in the model",
                     RuntimeWarning,
                     stacklevel=2,
                 )

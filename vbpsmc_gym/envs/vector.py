@@ -30,6 +30,7 @@ other wrappers around the single envs, or more cores than one process uses well.
 from __future__ import annotations
 
 import operator
+import warnings
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
@@ -44,7 +45,7 @@ from numba.extending import intrinsic
 
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.envs import _kernels as kern
-from vbpsmc_gym.envs.arm import VBPSMCArmEnv, _as_action
+from vbpsmc_gym.envs.arm import PythonLoopWarning, VBPSMCArmEnv, _as_action
 
 
 @intrinsic
@@ -278,14 +279,19 @@ class VBPSMCArmVectorEnv(VectorEnv):
         if mode == AutoresetMode.DISABLED:
             raise ValueError("autoreset_mode must be NEXT_STEP or SAME_STEP")
         self.num_envs = int(num_envs)
-        self.envs = [VBPSMCArmEnv(**env_kwargs) for _ in range(self.num_envs)]
-        reason = self.envs[0].python_loop_reason
-        if reason is not None:  # every arm is made alike
-            raise ValueError(
-                f"{reason}: the vector env steps its arms in compiled code only, where MuJoCo's "
-                "errors end the process; use Gymnasium's SyncVectorEnv/AsyncVectorEnv (or "
-                "SB3's DummyVecEnv/SubprocVecEnv) of single envs, which step in Python"
-            )
+        # The arms step in compiled code only: an arm the single env would step in Python
+        # (PythonLoopWarning) is refused, the first one before any other is made, and one whose
+        # model is replaced later when it is re-bound (_decide_loop).
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PythonLoopWarning)
+            first = VBPSMCArmEnv(**env_kwargs)
+        first._in_vector = True
+        if first.python_loop_reason is not None:
+            first.close()
+            first._decide_loop(stacklevel=2)  # raises the ValueError naming the reason
+        self.envs = [first] + [VBPSMCArmEnv(**env_kwargs) for _ in range(self.num_envs - 1)]
+        for env in self.envs:
+            env._in_vector = True
         # Each arm's event wrappers, outermost first (their hooks run in that order before
         # the step and in reverse after it, as nested wrappers' steps would).
         self.faults = faults
