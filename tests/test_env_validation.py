@@ -23,6 +23,7 @@ import pytest
 from helpers import assert_same
 
 import vbpsmc_gym  # noqa: F401  (registers the env)
+from vbpsmc_gym.assets import model_path
 from vbpsmc_gym.envs.arm import RESET_OPTIONS, VBPSMCArmEnv
 from vbpsmc_gym.faults import ContactObstacle, apply_faults
 from vbpsmc_gym.servos import PID, VBPSMC
@@ -136,6 +137,24 @@ def test_an_env_pickled_with_a_servo_attribute_unpickles() -> None:
     twin = pickle.loads(pickle.dumps(env))
     action = np.array([0.3, 0.1], np.float32)
     assert_same(old.step(action), twin.step(action))
+
+
+def test_an_env_pickled_before_the_arena_check_unpickles() -> None:
+    env = VBPSMCArmEnv()
+    env.reset(seed=0)
+    state = env.__getstate__()
+    for key in ("_in_vector", "python_loop_reason", "_arena_min", "_model_file"):
+        del state[key]  # the layout before the loop depended on the model's arena
+    old = VBPSMCArmEnv.__new__(VBPSMCArmEnv)
+    old.__setstate__(state)
+    assert old._fused and old.python_loop_reason is None
+    twin = pickle.loads(pickle.dumps(env))
+    action = np.array([0.3, 0.1], np.float32)
+    assert_same(old.step(action), twin.step(action))
+    old.model = mujoco.MjModel.from_xml_path(str(model_path()))  # re-bound: decided anew
+    old.data = mujoco.MjData(old.model)
+    old.reset(seed=0)
+    assert old._fused
 
 
 # ------------------------------------------------------------------- 3. constructor args

@@ -450,6 +450,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if "servo" in state:  # pickled before servo became a property
             state = {**state, "_servo": state["servo"]}
             del state["servo"]
+        # Pickled before the loop depended on the model's arena: as then, the compiled one.
+        defaults = {"_in_vector": False, "python_loop_reason": None, "_arena_min": 0,
+                    "_model_file": ""}  # fmt: skip
+        state = {**defaults, **state}
         self.__dict__.update(state)
         self._attach()
 
