@@ -8,7 +8,7 @@ import math
 import numbers
 import os
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -391,8 +391,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._in_vector = False  # a vector env's arm: the compiled loop only
         #: Why the env steps with the Python loop (None: it runs the compiled one).
         self.python_loop_reason: str | None = None
-        self._fused = True
-        self._decide_loop(stacklevel=3)
+        self._decide_loop(stacklevel=3)  # sets _fused
         self._jacp = np.zeros((2, len(JOINTS)))
         self._obs = np.zeros(self.observation_space.shape)
         self._proxy = np.zeros(2)
@@ -811,14 +810,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self.python_loop_reason = reason
         self._fused = reason is None
 
-    def _arena_full(self) -> int:
-        """How often MuJoCo has left constraints or contacts out for want of arena memory."""
+    def _warning_count(self, ids: Sequence[int] = _WARNINGS) -> int:
+        """How often MuJoCo has raised the warnings ``ids`` (default: the divergence ones)."""
         number = self._warning_number
-        return int(number[_ARENA_FULL[0]]) + int(number[_ARENA_FULL[1]])
-
-    def _warning_count(self) -> int:
-        number = self._warning_number
-        return sum(int(number[w]) for w in _WARNINGS)
+        return sum(int(number[w]) for w in ids)
 
     def _get_obs(self) -> np.ndarray:
         xpos, xanchor, xaxis, qpos, qvel, _ = self._views
@@ -1110,13 +1105,13 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._fused:
             kern.run_row(self._ctx)
         else:
-            full = self._arena_full()
+            full = self._warning_count(_ARENA_FULL)
             try:
                 self._run_substeps_python()
             except mujoco.FatalError:
                 self._needs_reset = True  # the step stopped half-way: MjData is inconsistent
                 raise
-            if self._arena_full() != full:  # one text: Python's filter shows it once
+            if self._warning_count(_ARENA_FULL) != full:  # one text: Python's filter shows it once
                 warnings.warn(
                     "MuJoCo ran out of arena memory for constraints and left some out: contacts "
                     "may have been missed (how often: env.unwrapped.data.warning[mujoco."
