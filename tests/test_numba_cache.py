@@ -21,6 +21,8 @@ PACKAGE = Path(vbpsmc_gym.__file__).resolve().parent
 
 # Numba code outside the kernels: the bench's empty physics, a cfunc it installs by address.
 _NOT_IN_KERNELS = {"bench.py"}
+# No numba code, but compiled into the kernels: numba freezes its layouts' indices.
+_FROZEN_INTO_KERNELS = {"layouts.py"}
 
 
 def test_every_file_with_a_cached_kernel_is_stamped_by_all_of_them() -> None:
@@ -32,7 +34,9 @@ def test_every_file_with_a_cached_kernel_is_stamped_by_all_of_them() -> None:
     with_kernels = {name for name in numba_code if "cache=True" in (PACKAGE / name).read_text()}
     assert _numba_cache.INSTALLED
     # Every file whose numba code can be compiled into a cached kernel is hashed into its stamp.
-    assert with_kernels and numba_code - _NOT_IN_KERNELS == set(_numba_cache.KERNEL_SOURCES)
+    kernel_sources = set(_numba_cache.KERNEL_SOURCES)
+    assert with_kernels and numba_code - _NOT_IN_KERNELS == kernel_sources - _FROZEN_INTO_KERNELS
+    assert _FROZEN_INTO_KERNELS <= kernel_sources
     n = 0
     for name in with_kernels:
         module = importlib.import_module("vbpsmc_gym." + name[:-3].replace("/", "."))

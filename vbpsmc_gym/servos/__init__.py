@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from vbpsmc_gym.layouts import LAW
 from vbpsmc_gym.servos.base import (
     PAPER_GAINS,
     PIDConfig,
@@ -23,7 +24,10 @@ from vbpsmc_gym.servos.psmc import PSMC
 from vbpsmc_gym.servos.sat import sat
 from vbpsmc_gym.servos.vbpsmc import VBPSMC
 
-SERVOS: dict[str, type[Servo]] = {"pid": PID, "psmc": PSMC, "vbpsmc": VBPSMC}
+#: The servo laws by name; each one's compiled law id is its name's in :data:`LAW`.
+SERVOS: dict[str, type[Servo]] = {cls.name: cls for cls in (PID, PSMC, VBPSMC)}
+if any(getattr(LAW, name, None) != cls.law for name, cls in SERVOS.items()):  # pragma: no cover
+    raise ImportError("vbpsmc_gym.servos.SERVOS and vbpsmc_gym.layouts.LAW disagree")
 
 
 def make_servo(name: str, **params: Any) -> Servo:

@@ -4,9 +4,11 @@ Every servo keeps its state in three small arrays so that the same compiled kern
 environment (``batch_shape == ()``) and a batch of them (``batch_shape == (N,)``):
 
 * ``params`` ``(7, n)``: ``K, B, L, T, F, H, V`` per coordinate (``inf`` where a law has no such
-  bound);
-* ``state`` ``(m, 4, n)``: ``a(k-1)``, ``∇a(k-1)``, ``p(k-1)``, ``p_d(k-1)``;
-* ``out`` ``(m, 4, n)``: the last tick's ``f(k)``, ``u*(k)``, ``f*(k)``, ``u(k)``.
+  bound), rows :data:`~vbpsmc_gym.layouts.PARAM`;
+* ``state`` ``(m, 4, n)``: ``a(k-1)``, ``∇a(k-1)``, ``p(k-1)``, ``p_d(k-1)``, rows
+  :data:`~vbpsmc_gym.layouts.STATE`;
+* ``out`` ``(m, 4, n)``: the last tick's ``f(k)``, ``u*(k)``, ``f*(k)``, ``u(k)``, rows
+  :data:`~vbpsmc_gym.layouts.OUT`.
 """
 
 from __future__ import annotations
@@ -17,15 +19,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from vbpsmc_gym.layouts import OUT, PARAM, STATE
 from vbpsmc_gym.servos.sat import NORMS
 
 Gain = float | tuple[float, ...]
-
-# Rows of the parameter matrix, shared with the compiled kernels.
-K_, B_, L_, T_, F_, H_, V_ = range(7)
-# Rows of the state and output arrays.
-A_, DA_, P_PREV, PD_PREV = range(4)
-F_OUT, USTAR_OUT, FSTAR_OUT, U_OUT = range(4)
 
 # Paper, Section III: K = 80000 N/m, B = 600 N s/m, L = 100000 N/(m s), F = 80 N, H = 0.2 s,
 # T = 1 ms, and V = 0.4 m/s for the first point-to-point trial.
@@ -112,8 +109,8 @@ class PIDConfig:
         """The ``(7, n)`` parameter matrix used by the kernels."""
         if self.n is not None and self.n != n:
             raise ValueError(f"the gains are given for {self.n} coordinates, positions have {n}")
-        prm = np.full((7, n), np.inf)
-        for row, name in enumerate("KBLTFHV"):
+        prm = np.full((len(PARAM), n), np.inf)
+        for name, row in PARAM._asdict().items():
             if hasattr(self, name):
                 prm[row] = getattr(self, name)
         return prm
@@ -164,8 +161,12 @@ class Servo:
     """
 
     Config: ClassVar[type[PIDConfig]] = PIDConfig
+    #: The compiled kernel's law id (:data:`~vbpsmc_gym.layouts.LAW`); -1: none, and
+    #: ``step`` raises.
     law: ClassVar[int] = -1
     name: ClassVar[str] = ""
+    #: Whether the law has a proxy velocity ``u*``, ``u`` (PID: NaN).
+    proxy_velocity: ClassVar[bool] = True
 
     def __init__(self, config: PIDConfig | None = None, /, **params: Any) -> None:
         if config is None:
@@ -229,14 +230,15 @@ class Servo:
             self.out[...] = 0.0
         else:
             self.params = params.copy()
-            self.state = np.zeros((m, 4, n))
-            self.out = np.zeros((m, 4, n))
-        self.state[:, P_PREV] = p.reshape(m, n)
+            self.state = np.zeros((m, len(STATE), n))
+            self.out = np.zeros((m, len(OUT), n))
+        self.state[:, STATE.p_prev] = p.reshape(m, n)
         if p_d is None:
-            self.state[:, PD_PREV] = self.state[:, P_PREV]
+            self.state[:, STATE.pd_prev] = self.state[:, STATE.p_prev]
         else:
-            self.state[:, PD_PREV] = self._check(p_d, "p_d")
-        self.out[:, USTAR_OUT] = self.out[:, U_OUT] = np.nan if self.law == 0 else 0.0
+            self.state[:, STATE.pd_prev] = self._check(p_d, "p_d")
+        # PID has no proxy velocity (its tick writes NaN there); the others start at rest.
+        self.out[:, OUT.u_star] = self.out[:, OUT.u] = 0.0 if self.proxy_velocity else np.nan
 
     def _check(self, x: np.ndarray, name: str) -> np.ndarray:
         assert self.state is not None and self.batch_shape is not None
@@ -270,7 +272,7 @@ class Servo:
 
         pd2, p2 = self._check(p_d, "p_d"), self._check(p, "p")
         step_rows(self.law, self.axis_norm, self.params, self.state, pd2, p2, self.out)
-        return self._view(self.out[:, F_OUT])
+        return self._view(self.out[:, OUT.f])
 
     def _view(self, rows: np.ndarray) -> np.ndarray:
         if self.state is None:
@@ -281,29 +283,30 @@ class Servo:
     def proxy(self) -> np.ndarray:
         """Proxy position ``p_s(k) = p(k) + ∇a(k)/T`` (eq. 14e)."""
         assert self.params is not None and self.state is not None
-        return self._view(self.state[:, P_PREV] + self.state[:, DA_] / self.params[T_])
+        state = self.state
+        return self._view(state[:, STATE.p_prev] + state[:, STATE.da] / self.params[PARAM.T])
 
     @property
     def force(self) -> np.ndarray:
         """The last tick's force ``f(k)``."""
-        return self._view(self.out[:, F_OUT]) if self.out is not None else self._view(None)
+        return self._view(self.out[:, OUT.f]) if self.out is not None else self._view(None)
 
     @property
     def u_star(self) -> np.ndarray:
         """The last tick's unbounded proxy velocity ``u*(k)`` (eq. 28a); NaN for PID."""
-        return self._view(self.out[:, USTAR_OUT]) if self.out is not None else self._view(None)
+        return self._view(self.out[:, OUT.u_star]) if self.out is not None else self._view(None)
 
     @property
     def u(self) -> np.ndarray:
         """The last tick's bounded proxy velocity ``u(k) = V sat(u*/V)`` (eq. 28b); NaN for PID."""
-        return self._view(self.out[:, U_OUT]) if self.out is not None else self._view(None)
+        return self._view(self.out[:, OUT.u]) if self.out is not None else self._view(None)
 
     @property
     def f_star(self) -> np.ndarray:
         """The last tick's unbounded force ``f*(k)`` (eqs. 28c, 29a); equal to ``f`` for PID."""
-        return self._view(self.out[:, FSTAR_OUT]) if self.out is not None else self._view(None)
+        return self._view(self.out[:, OUT.f_star]) if self.out is not None else self._view(None)
 
     @property
     def integral(self) -> np.ndarray:
         """The integral state ``a(k)`` (eq. 14a)."""
-        return self._view(self.state[:, A_]) if self.state is not None else self._view(None)
+        return self._view(self.state[:, STATE.a]) if self.state is not None else self._view(None)

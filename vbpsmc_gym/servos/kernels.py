@@ -5,6 +5,7 @@ from __future__ import annotations
 from numba import njit
 
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
+from vbpsmc_gym.layouts import LAW
 from vbpsmc_gym.servos.pid import pid_tick
 from vbpsmc_gym.servos.psmc import psmc_tick
 from vbpsmc_gym.servos.vbpsmc import vbpsmc_tick
@@ -12,13 +13,19 @@ from vbpsmc_gym.servos.vbpsmc import vbpsmc_tick
 
 @njit(cache=True, inline="always")
 def tick(law, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
-    """One tick of law ``law`` (0 PID, 1 PSMC, 2 VB-PSMC) for one vector."""
-    if law == 0:
+    """One tick of law ``law`` (:data:`~vbpsmc_gym.layouts.LAW`) for one vector.
+
+    Raises:
+        ValueError: For a law id with no compiled kernel (no fallback to another law).
+    """
+    if law == LAW.pid:
         pid_tick(axis, prm, st, pd, p, out)
-    elif law == 1:
+    elif law == LAW.psmc:
         psmc_tick(axis, prm, st, pd, p, out)
-    else:
+    elif law == LAW.vbpsmc:
         vbpsmc_tick(axis, prm, st, pd, p, out)
+    else:
+        raise ValueError("unknown servo law id (see vbpsmc_gym.layouts.LAW)")
 
 
 @njit(cache=True)

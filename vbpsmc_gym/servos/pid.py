@@ -6,6 +6,7 @@ import numpy as np
 from numba import njit
 
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
+from vbpsmc_gym.layouts import LAW, OUT, PARAM, STATE
 from vbpsmc_gym.servos.base import PIDConfig, Servo
 
 
@@ -13,18 +14,19 @@ from vbpsmc_gym.servos.base import PIDConfig, Servo
 def pid_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
     """One tick of eq. (34) for one vector; see :mod:`vbpsmc_gym.servos.base` for layouts."""
     for j in range(p.shape[0]):
-        K, B, L, T = prm[0, j], prm[1, j], prm[2, j], prm[3, j]
+        K, B, L = prm[PARAM.K, j], prm[PARAM.B, j], prm[PARAM.L, j]
+        T = prm[PARAM.T, j]
         da_new = T * (pd[j] - p[j])  # (34a): ∇a(k) = T (p_d(k) - p(k))
-        a_new = st[0, j] + da_new
+        a_new = st[STATE.a, j] + da_new
         # (34b): f(k) = L a(k) + K ∇a(k)/T + B ∇²a(k)/T²
-        f = L * a_new + K * da_new / T + B * (da_new - st[1, j]) / (T * T)
-        out[0, j] = f
-        out[2, j] = f  # no saturation: f* = f
-        out[1, j] = out[3, j] = np.nan  # PID has no proxy velocity u*
-        st[0, j] = a_new
-        st[1, j] = da_new
-        st[2, j] = p[j]
-        st[3, j] = pd[j]
+        f = L * a_new + K * da_new / T + B * (da_new - st[STATE.da, j]) / (T * T)
+        out[OUT.f, j] = f
+        out[OUT.f_star, j] = f  # no saturation: f* = f
+        out[OUT.u_star, j] = out[OUT.u, j] = np.nan  # PID has no proxy velocity u*
+        st[STATE.a, j] = a_new
+        st[STATE.da, j] = da_new
+        st[STATE.p_prev, j] = p[j]
+        st[STATE.pd_prev, j] = pd[j]
 
 
 class PID(Servo):
@@ -47,5 +49,6 @@ class PID(Servo):
     """
 
     Config = PIDConfig
-    law = 0
+    law = LAW.pid
     name = "pid"
+    proxy_velocity = False

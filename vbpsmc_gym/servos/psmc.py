@@ -5,6 +5,7 @@ from __future__ import annotations
 from numba import njit
 
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
+from vbpsmc_gym.layouts import LAW, OUT, PARAM, STATE
 from vbpsmc_gym.servos.base import PSMCConfig, Servo
 from vbpsmc_gym.servos.sat import scaled_sat
 
@@ -13,30 +14,31 @@ from vbpsmc_gym.servos.sat import scaled_sat
 def psmc_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
     """One tick of eq. (29) for one vector; see :func:`~vbpsmc_gym.servos.vbpsmc.vbpsmc_tick`."""
     for j in range(p.shape[0]):
-        K, B, L, T, H = prm[0, j], prm[1, j], prm[2, j], prm[3, j], prm[5, j]
-        v = (p[j] - st[2, j]) / T  # v(k) = ∇p(k)/T
-        vd = (pd[j] - st[3, j]) / T  # v_d(k) = ∇p_d(k)/T
+        K, B, L = prm[PARAM.K, j], prm[PARAM.B, j], prm[PARAM.L, j]
+        T, H = prm[PARAM.T, j], prm[PARAM.H, j]
+        v = (p[j] - st[STATE.p_prev, j]) / T  # v(k) = ∇p(k)/T
+        vd = (pd[j] - st[STATE.pd_prev, j]) / T  # v_d(k) = ∇p_d(k)/T
         c = L * T * T + K * T + B
         # (29a)
-        out[2, j] = (
+        out[OUT.f_star, j] = (
             c / (H + T) * (pd[j] - p[j] + H * (vd - v))
-            + L * st[0, j]
-            + ((K + L * T) * H - B) / (T * (H + T)) * st[1, j]
+            + L * st[STATE.a, j]
+            + ((K + L * T) * H - B) / (T * (H + T)) * st[STATE.da, j]
         )
         # (28a), for plotting and comparison with VB-PSMC; PSMC does not bound it.
-        out[1, j] = (pd[j] - p[j] + H * vd + T * v - st[1, j] / T) / (H + T)
-        out[3, j] = out[1, j]
-    scaled_sat(out, 2, prm, 4, axis, out, 0)  # (29b): f(k) = F sat(f*(k)/F)
+        out[OUT.u_star, j] = (pd[j] - p[j] + H * vd + T * v - st[STATE.da, j] / T) / (H + T)
+        out[OUT.u, j] = out[OUT.u_star, j]
+    scaled_sat(out, OUT.f_star, prm, PARAM.F, axis, out, OUT.f)  # (29b): f(k) = F sat(f*(k)/F)
     for j in range(p.shape[0]):
-        K, B, L, T = prm[0, j], prm[1, j], prm[2, j], prm[3, j]
+        K, B, L, T = prm[PARAM.K, j], prm[PARAM.B, j], prm[PARAM.L, j], prm[PARAM.T, j]
         c = L * T * T + K * T + B
         # (29c) written as (22) plus a(k) = a(k-1) + ∇a(k): algebraically identical, and ∇a
         # is not the difference of two large integrals.
-        da_new = (T * T * out[0, j] - L * T * T * st[0, j] + B * st[1, j]) / c
-        st[0, j] += da_new
-        st[1, j] = da_new
-        st[2, j] = p[j]
-        st[3, j] = pd[j]
+        da_new = (T * T * out[OUT.f, j] - L * T * T * st[STATE.a, j] + B * st[STATE.da, j]) / c
+        st[STATE.a, j] += da_new
+        st[STATE.da, j] = da_new
+        st[STATE.p_prev, j] = p[j]
+        st[STATE.pd_prev, j] = pd[j]
 
 
 class PSMC(Servo):
@@ -63,5 +65,5 @@ class PSMC(Servo):
     """
 
     Config = PSMCConfig
-    law = 1
+    law = LAW.psmc
     name = "psmc"

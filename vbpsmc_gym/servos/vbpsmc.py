@@ -5,42 +5,46 @@ from __future__ import annotations
 from numba import njit
 
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
+from vbpsmc_gym.layouts import LAW, OUT, PARAM, STATE
 from vbpsmc_gym.servos.base import Servo, VBPSMCConfig
 from vbpsmc_gym.servos.sat import scaled_sat
 
 
 @njit(cache=True, inline="always")
 def vbpsmc_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
-    """One tick of eq. (28) for one vector; see :mod:`vbpsmc_gym.servos.base` for layouts.
+    """One tick of eq. (28) for one vector; layouts: :data:`~vbpsmc_gym.layouts.PARAM` etc.
 
-    State rows ``st``: 0 a(k-1), 1 ∇a(k-1), 2 p(k-1), 3 p_d(k-1); output rows ``out``:
-    0 f, 1 u*, 2 f*, 3 u. (Indexed in place: views would cost more than the arithmetic.)
+    Rows are indexed in place: views would cost more than the arithmetic.
     """
     n = p.shape[0]
     for j in range(n):
-        T, H = prm[3, j], prm[5, j]
-        v = (p[j] - st[2, j]) / T  # v(k) = ∇p(k)/T
-        vd = (pd[j] - st[3, j]) / T  # v_d(k) = ∇p_d(k)/T
+        T, H = prm[PARAM.T, j], prm[PARAM.H, j]
+        v = (p[j] - st[STATE.p_prev, j]) / T  # v(k) = ∇p(k)/T
+        vd = (pd[j] - st[STATE.pd_prev, j]) / T  # v_d(k) = ∇p_d(k)/T
         # (28a): u*(k) = (p_d - p + H v_d + T v - ∇a(k-1)/T) / (H + T)
-        out[1, j] = (pd[j] - p[j] + H * vd + T * v - st[1, j] / T) / (H + T)
-    scaled_sat(out, 1, prm, 6, axis, out, 3)  # (28b): u(k) = V sat(u*(k)/V)
+        out[OUT.u_star, j] = (pd[j] - p[j] + H * vd + T * v - st[STATE.da, j] / T) / (H + T)
+    scaled_sat(out, OUT.u_star, prm, PARAM.V, axis, out, OUT.u)  # (28b): u(k) = V sat(u*(k)/V)
     for j in range(n):
-        K, B, L, T = prm[0, j], prm[1, j], prm[2, j], prm[3, j]
-        v = (p[j] - st[2, j]) / T
+        K, B, L, T = prm[PARAM.K, j], prm[PARAM.B, j], prm[PARAM.L, j], prm[PARAM.T, j]
+        v = (p[j] - st[STATE.p_prev, j]) / T
         # (28c): f* = L a(k-1) + (LT + K) ∇a(k-1)/T + (LT² + KT + B)(u - v)
-        out[2, j] = (
-            L * st[0, j] + (L * T + K) * st[1, j] / T + (L * T * T + K * T + B) * (out[3, j] - v)
+        out[OUT.f_star, j] = (
+            L * st[STATE.a, j]
+            + (L * T + K) * st[STATE.da, j] / T
+            + (L * T * T + K * T + B) * (out[OUT.u, j] - v)
         )
-    scaled_sat(out, 2, prm, 4, axis, out, 0)  # (28d): f(k) = F sat(f*(k)/F)
+    scaled_sat(out, OUT.f_star, prm, PARAM.F, axis, out, OUT.f)  # (28d): f(k) = F sat(f*(k)/F)
     for j in range(n):
-        K, B, L, T = prm[0, j], prm[1, j], prm[2, j], prm[3, j]
+        K, B, L, T = prm[PARAM.K, j], prm[PARAM.B, j], prm[PARAM.L, j], prm[PARAM.T, j]
         # (28e) written as (22) plus a(k) = a(k-1) + ∇a(k): algebraically identical, and ∇a
         # is not the difference of two large integrals.
-        da_new = (T * T * out[0, j] - L * T * T * st[0, j] + B * st[1, j]) / (L * T * T + K * T + B)
-        st[0, j] += da_new
-        st[1, j] = da_new
-        st[2, j] = p[j]
-        st[3, j] = pd[j]
+        da_new = (T * T * out[OUT.f, j] - L * T * T * st[STATE.a, j] + B * st[STATE.da, j]) / (
+            L * T * T + K * T + B
+        )
+        st[STATE.a, j] += da_new
+        st[STATE.da, j] = da_new
+        st[STATE.p_prev, j] = p[j]
+        st[STATE.pd_prev, j] = pd[j]
 
 
 class VBPSMC(Servo):
@@ -67,5 +71,5 @@ class VBPSMC(Servo):
     """
 
     Config = VBPSMCConfig
-    law = 2
+    law = LAW.vbpsmc
     name = "vbpsmc"

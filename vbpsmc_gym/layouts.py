@@ -1,0 +1,141 @@
+"""Every array layout of the servos and the 1 kHz loop, declared once by name.
+
+The compiled kernels pass small arrays instead of objects; what each row or column holds is
+declared here, as one table per array, and every index is taken from these tables by name,
+in Python and in the kernels alike (numba freezes a module-level named tuple into constants,
+so a name costs no more than a literal). Like MJX's ``mjx.Data``, a layout is a record of
+named fields; unlike it, the fields are offsets into one flat array, which is what numba's
+one-argument step needs.
+
+* :data:`PARAM`, :data:`STATE`, :data:`OUT`: the rows of a servo's ``params`` ``(7, n)``,
+  ``state`` and ``out`` ``(m, 4, n)`` arrays (:mod:`vbpsmc_gym.servos.base`);
+* :data:`STATS`: the per-step statistics that ``info`` is made of;
+* :data:`CFG`: the rows of the loop's float configuration ``(len(CFG), width)``;
+* :data:`INDEX`: the rows of the loop's MuJoCo indices ``(len(INDEX), nj)``;
+* :data:`LIMIT`: the rows of the joints' limits ``(len(LIMIT), nj)``;
+* :data:`RECORD`: the fields of the substep record (``info["substeps"]``), sized by the
+  servo's and the robot's dimensions (:func:`record_offsets`);
+* :data:`CTX`: the columns of the context row, the compiled step's one argument.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+from collections.abc import Sequence
+from typing import Any
+
+
+def rows(typename: str, names: Sequence[str]) -> Any:
+    """A named tuple of ``typename`` whose field ``names[i]`` holds ``i``.
+
+    The tuple's class also holds *values* in that order: ``type(layout)._make(array)``.
+    """
+    return namedtuple(typename, names)(*range(len(names)))
+
+
+def offsets(fields: Sequence[tuple[str, int]]) -> tuple[dict[str, slice], int]:
+    """The slice of each ``(name, size)`` field laid end to end, and the total size."""
+    out, start = {}, 0
+    for name, size in fields:
+        if size < 0:
+            raise ValueError(f"field {name!r} has a negative size {size}")
+        out[name] = slice(start, start + size)
+        start += size
+    return out, start
+
+
+# --------------------------------------------------------------------------------- servos
+#: The compiled servo laws by name, and their ids (``Servo.law``). The registry
+#: :data:`vbpsmc_gym.servos.SERVOS` has these names, in this order; the compiled dispatch
+#: (:func:`vbpsmc_gym.servos.kernels.tick`) raises for any other id.
+LAW = rows("Laws", ("pid", "psmc", "vbpsmc"))
+#: Rows of a servo's parameter matrix: the paper's gains per coordinate (``inf``: no bound).
+PARAM = rows("ParamRows", ("K", "B", "L", "T", "F", "H", "V"))
+#: Rows of a servo's state: ``a(k-1)``, ``∇a(k-1)``, ``p(k-1)``, ``p_d(k-1)``.
+STATE = rows("StateRows", ("a", "da", "p_prev", "pd_prev"))
+#: Rows of a servo's outputs at the last tick: ``f(k)``, ``u*(k)``, ``f*(k)``, ``u(k)``.
+OUT = rows("OutRows", ("f", "u_star", "f_star", "u"))
+
+# ----------------------------------------------------------------------------- the loop
+#: Statistics of one env step. ``rate`` and ``dist`` are the inputs of the rewards: the
+#: squared change of the action and the end effector's distance from the goal (the hypot of
+#: its offset ``dx``, ``dy``); ``n_done`` the ticks run, ``unstable`` 1 if MuJoCo diverged.
+STATS = rows(
+    "Stats",
+    ("speed_max", "force_max", "force_ratio_max", "n_speed", "n_force", "n_limit", "n_contact",
+     "contact_max", "unstable", "n_done", "invalid", "rate", "dx", "dy", "dist"),
+)  # fmt: skip
+#: ``info["violations"]``: its keys and the statistics they count (the step's cost is 1 if any).
+VIOLATIONS = {"speed": STATS.n_speed, "force": STATS.n_force, "joint_limit": STATS.n_limit,
+              "contact": STATS.n_contact, "invalid_action": STATS.invalid}  # fmt: skip
+
+#: Rows of the float configuration, each ``width = max(n, nj)`` wide: the speed threshold
+#: [m/s] and the power (column 0), the force bounds (``n``), the joints' ranges (``nj``), the
+#: motors' control ranges (``nj``) and the action map ``command = low + (a + 1) · half``
+#: (``n``).
+CFG = rows(
+    "ConfigRows",
+    ("speed_thr", "power", "force_bound", "joint_low", "joint_high", "ctrl_low", "ctrl_high",
+     "cmd_low", "cmd_half"),
+)  # fmt: skip
+#: Rows of the MuJoCo indices of the servoed joints (``nj`` columns): dof, qpos address,
+#: actuator and joint id.
+INDEX = rows("IndexRows", ("dof", "qpos", "actuator", "joint"))
+#: Rows of the joints' limits as MuJoCo tests them (``mj_instantiateLimit``): ``±inf``: none.
+LIMIT = rows("LimitRows", ("low", "high", "margin"))
+
+#: Fields of the substep record: a name and its size in ``n`` (servo coordinates) and
+#: ``nj`` (servoed joints) as ``(constant, per n, per nj)``.
+RECORD_FIELDS: tuple[tuple[str, tuple[int, int, int]], ...] = (
+    ("ee_pos", (2, 0, 0)),
+    ("ee_vel", (2, 0, 0)),
+    ("command", (0, 1, 0)),
+    ("proxy", (0, 1, 0)),
+    ("force", (0, 1, 0)),
+    ("torque", (0, 0, 1)),
+    ("contact_force", (1, 0, 0)),
+)
+#: Index of each record field in the record's offsets array (:func:`record_offsets`).
+RECORD = rows("RecordFields", tuple(name for name, _ in RECORD_FIELDS))
+
+
+def record_slices(n: int, nj: int) -> tuple[dict[str, slice], int]:
+    """The substep record's column slice per field for ``n`` coordinates and ``nj`` joints."""
+    return offsets([(name, c + a * n + b * nj) for name, (c, a, b) in RECORD_FIELDS])
+
+
+def record_offsets(n: int, nj: int) -> list[int]:
+    """The first column of each record field (:data:`RECORD`'s order), then the width."""
+    slices, width = record_slices(n, nj)
+    return [s.start for s in slices.values()] + [width]
+
+
+#: Columns of a context row (int64): everything one env step needs, so that the step is a
+#: one-argument call. ``fn_step1``, ``fn_step2``: MuJoCo's C functions; ``model``, ``data``:
+#: their structs; ``n_sub``: ticks per step; ``law``, ``axis``, ``joint_space``, ``record``,
+#: ``noisy``: switches; ``site``, ``sensor_adr``: the end effector and the contact sensor;
+#: ``warnings0``: MuJoCo's divergence warnings at reset. The other columns hold the address
+#: of an array (float64 unless said): the servo's ``params``/``state``/``out``; ``cmd``,
+#: ``p``: the held command and the measurement; MuJoCo's ``xpos`` ... ``ctrl``; ``index``
+#: (int64, :data:`INDEX`), ``cfg`` (:data:`CFG`), ``stats`` (:data:`STATS`), ``jac``
+#: (scratch), ``rec`` and ``rec_cols`` (int64, :func:`record_offsets`), ``noise``,
+#: ``sensor``, ``warn`` (MuJoCo's int32 warning counters, every other int32 of
+#: ``mjData.warning``), ``warn_ids`` (int64), ``goal``, ``action``, ``act_in`` (the policy's
+#: raw action), ``obs_low``/``obs_high``/``obs``, ``proxy``, ``counts`` (int64,
+#: :data:`VIOLATIONS`' order), ``flags`` (the model's ``opt.disableflags``, int32, if the
+#: step switches collisions: ``skip_parked_collisions``; else 0), ``mocap``/``home`` (the
+#: obstacle's ``mocap_pos`` and its parked position), ``limits`` (:data:`LIMIT`). The
+#: ``n_*`` columns are the arrays' sizes; ``contact_bit``/``contact_own``,
+#: ``constraint_bit``/``constraint_own``: MuJoCo's disable bits and the model's own values
+#: of them; ``cons``: whether the step switches the constraint stage too.
+CTX = rows(
+    "Context",
+    ("fn_step1", "fn_step2", "model", "data", "n_sub", "law", "axis", "joint_space", "record",
+     "noisy", "site", "sensor_adr", "warnings0", "params", "state", "out", "cmd", "p", "xpos",
+     "xanchor", "xaxis", "qpos", "qvel", "ctrl", "index", "cfg", "stats", "jac", "rec",
+     "rec_cols", "noise", "sensor", "warn", "warn_ids", "goal", "action", "act_in", "obs_low",
+     "obs_high", "obs", "proxy", "counts", "flags", "mocap", "home", "limits", "n", "nj",
+     "n_site", "n_jnt", "n_q", "n_v", "n_u", "cfg_width", "n_rec", "n_col", "n_sens", "n_warn",
+     "n_warn_ids", "n_obs", "contact_bit", "contact_own", "cons", "constraint_bit",
+     "constraint_own"),
+)  # fmt: skip
