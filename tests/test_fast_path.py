@@ -349,7 +349,7 @@ def test_skipping_the_constraint_stage_changes_nothing(servo: str, fused: bool) 
     constraint stage off as well: the same steps, limits hit (PID) and contacts included."""
     skipped, n_lim, n_con, env = _limit_rollout(True, servo, fused)
     full, n_lim_full, n_con_full, _ = _limit_rollout(False, servo, fused)
-    assert env._ctx[vbpsmc_gym.envs._kernels.C_CONS] == 1
+    assert env._ctx[vbpsmc_gym.layouts.CTX.cons] == 1
     assert_same(skipped, full)
     assert (n_lim, n_con) == (n_lim_full, n_con_full)
     assert (n_lim > 0) == (servo == "pid")  # PID overshoots into the limits, VB-PSMC does not
@@ -366,7 +366,7 @@ def test_the_constraint_stage_runs_for_models_with_other_constraints(tmp_path) -
     path.write_text(xml.replace(joint, joint.replace("/>", ' frictionloss="2.0"/>')))
     skipped, *_, env = _limit_rollout(True, "pid", model_file=str(path))
     full, *_ = _limit_rollout(False, "pid", model_file=str(path))
-    assert not env._skip_constraints and env._ctx[vbpsmc_gym.envs._kernels.C_CONS] == 0
+    assert not env._skip_constraints and env._ctx[vbpsmc_gym.layouts.CTX.cons] == 0
     assert_same(skipped, full)
     weld = tmp_path / "equality.xml"
     weld.write_text(xml.replace("<actuator>", '<equality><joint joint1="elbow" polycoef="1 0 0 0 0"'
@@ -458,10 +458,10 @@ def test_the_collision_flag_is_found_in_the_model_struct() -> None:
         assert env.model.opt.disableflags == int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         field.value = 0
     envs[0].reset(seed=0)
-    assert envs[0]._ctx[vbpsmc_gym.envs._kernels.C_FLAGS] == 0  # not switched: skipping off
+    assert envs[0]._ctx[vbpsmc_gym.layouts.CTX.flags] == 0  # not switched: skipping off
     skipping = gym.make("VBPSMCArm-v0", skip_parked_collisions=True).unwrapped
     skipping.reset(seed=0)
-    flags = skipping._ctx[vbpsmc_gym.envs._kernels.C_FLAGS]
+    flags = skipping._ctx[vbpsmc_gym.layouts.CTX.flags]
     assert flags == _mjcall.disableflags_address(skipping.model) != 0
 
 

@@ -269,6 +269,7 @@ def measure_breakdown(servo: str, space: str, steps: int, repeats: int) -> dict[
     from numba import cfunc, types
 
     from vbpsmc_gym.envs import _kernels as kern
+    from vbpsmc_gym.layouts import CTX
 
     @cfunc(types.void(types.voidptr, types.voidptr))
     def no_physics(m, d):  # pragma: no cover - compiled
@@ -280,7 +281,7 @@ def measure_breakdown(servo: str, space: str, steps: int, repeats: int) -> dict[
     for env in envs:
         env.reset(seed=0)
     stepper, fused, empty = envs
-    empty._ctx[kern.C_FN1] = empty._ctx[kern.C_FN2] = no_physics.address
+    empty._ctx[CTX.fn_step1] = empty._ctx[CTX.fn_step2] = no_physics.address
     run_env = _env_runner(stepper)
     actions = _actions()
 

@@ -15,7 +15,9 @@ one-argument step needs.
 * :data:`LIMIT`: the rows of the joints' limits ``(len(LIMIT), nj)``;
 * :data:`RECORD`: the fields of the substep record (``info["substeps"]``), sized by the
   servo's and the robot's dimensions (:func:`record_offsets`);
-* :data:`CTX`: the columns of the context row, the compiled step's one argument.
+* :data:`OBS`: the arm's observation;
+* :data:`Loop`: what the compiled loop works on, by name; :data:`CTX`: the columns of the
+  context row, the compiled step's one argument, from which the loop is built.
 """
 
 from __future__ import annotations
@@ -97,6 +99,8 @@ RECORD_FIELDS: tuple[tuple[str, tuple[int, int, int]], ...] = (
 )
 #: Index of each record field in the record's offsets array (:func:`record_offsets`).
 RECORD = rows("RecordFields", tuple(name for name, _ in RECORD_FIELDS))
+#: The record's fields of one number per tick (``info["substeps"][key]`` of shape ``(k,)``).
+RECORD_SCALARS = ("contact_force",)
 
 
 def record_slices(n: int, nj: int) -> tuple[dict[str, slice], int]:
@@ -110,32 +114,43 @@ def record_offsets(n: int, nj: int) -> list[int]:
     return [s.start for s in slices.values()] + [width]
 
 
-#: Columns of a context row (int64): everything one env step needs, so that the step is a
-#: one-argument call. ``fn_step1``, ``fn_step2``: MuJoCo's C functions; ``model``, ``data``:
-#: their structs; ``n_sub``: ticks per step; ``law``, ``axis``, ``joint_space``, ``record``,
-#: ``noisy``: switches; ``site``, ``sensor_adr``: the end effector and the contact sensor;
-#: ``warnings0``: MuJoCo's divergence warnings at reset. The other columns hold the address
-#: of an array (float64 unless said): the servo's ``params``/``state``/``out``; ``cmd``,
-#: ``p``: the held command and the measurement; MuJoCo's ``xpos`` ... ``ctrl``; ``index``
-#: (int64, :data:`INDEX`), ``cfg`` (:data:`CFG`), ``stats`` (:data:`STATS`), ``jac``
-#: (scratch), ``rec`` and ``rec_cols`` (int64, :func:`record_offsets`), ``noise``,
-#: ``sensor``, ``warn`` (MuJoCo's int32 warning counters, every other int32 of
-#: ``mjData.warning``), ``warn_ids`` (int64), ``goal``, ``action``, ``act_in`` (the policy's
-#: raw action), ``obs_low``/``obs_high``/``obs``, ``proxy``, ``counts`` (int64,
-#: :data:`VIOLATIONS`' order), ``flags`` (the model's ``opt.disableflags``, int32, if the
-#: step switches collisions: ``skip_parked_collisions``; else 0), ``mocap``/``home`` (the
-#: obstacle's ``mocap_pos`` and its parked position), ``limits`` (:data:`LIMIT`). The
-#: ``n_*`` columns are the arrays' sizes; ``contact_bit``/``contact_own``,
-#: ``constraint_bit``/``constraint_own``: MuJoCo's disable bits and the model's own values
-#: of them; ``cons``: whether the step switches the constraint stage too.
-CTX = rows(
-    "Context",
-    ("fn_step1", "fn_step2", "model", "data", "n_sub", "law", "axis", "joint_space", "record",
-     "noisy", "site", "sensor_adr", "warnings0", "params", "state", "out", "cmd", "p", "xpos",
-     "xanchor", "xaxis", "qpos", "qvel", "ctrl", "index", "cfg", "stats", "jac", "rec",
-     "rec_cols", "noise", "sensor", "warn", "warn_ids", "goal", "action", "act_in", "obs_low",
-     "obs_high", "obs", "proxy", "counts", "flags", "mocap", "home", "limits", "n", "nj",
-     "n_site", "n_jnt", "n_q", "n_v", "n_u", "cfg_width", "n_rec", "n_col", "n_sens", "n_warn",
-     "n_warn_ids", "n_obs", "contact_bit", "contact_own", "cons", "constraint_bit",
-     "constraint_own"),
+#: The observation of the arm (``VBPSMCArm-v0``, two joints): each field's slice, and its size.
+OBS_SLICES, N_OBS = offsets(
+    [("ee_pos", 2), ("ee_vel", 2), ("goal", 2), ("command", 2), ("cos_q", 2), ("sin_q", 2),
+     ("qvel", 2)]
 )  # fmt: skip
+#: The observation's first index of each field (for the kernels).
+OBS = namedtuple("Observation", OBS_SLICES)(*(s.start for s in OBS_SLICES.values()))
+
+#: What one env step's loop works on (:class:`Loop`): ``fn_step1``, ``fn_step2``: MuJoCo's C
+#: functions; ``model``, ``data``: their structs; ``n_sub``: ticks per step; ``law``, ``axis``,
+#: ``joint_space``, ``record``, ``noisy``: switches; ``site``, ``sensor_adr``: the end effector
+#: and the contact sensor; ``warnings0``: MuJoCo's divergence warnings at reset. Arrays
+#: (float64 unless said): the servo's ``params``/``state``/``out``; ``cmd``, ``p``: the held
+#: command and the measurement; MuJoCo's ``xpos`` ... ``ctrl``; ``index`` (int64,
+#: :data:`INDEX`), ``cfg`` (:data:`CFG`), ``stats`` (:data:`STATS`), ``jac`` (scratch),
+#: ``rec`` and ``rec_cols`` (int64, :func:`record_offsets`), ``noise``, ``sensor``, ``warn``
+#: (MuJoCo's int32 warning counters), ``warn_ids`` (int64), ``goal``, ``action``, ``act_in``
+#: (the policy's raw action), ``obs_low``/``obs_high``/``obs``, ``proxy``, ``counts`` (int64,
+#: :data:`VIOLATIONS`' order), ``flags`` (the model's ``opt.disableflags``, int32, where the
+#: step switches collisions, ``skip_parked_collisions``; else empty), ``mocap``/``home`` (the
+#: obstacle's ``mocap_pos`` and its parked position), ``limits`` (:data:`LIMIT`). Then
+#: MuJoCo's disable bits and the model's own values of them (``contact_bit``/``contact_own``,
+#: ``constraint_bit``/``constraint_own``, int32), and ``cons``: whether the step switches the
+#: constraint stage too.
+LOOP_FIELDS = (
+    "fn_step1", "fn_step2", "model", "data", "n_sub", "law", "axis", "joint_space", "record",
+    "noisy", "site", "sensor_adr", "warnings0", "params", "state", "out", "cmd", "p", "xpos",
+    "xanchor", "xaxis", "qpos", "qvel", "ctrl", "index", "cfg", "stats", "jac", "rec",
+    "rec_cols", "noise", "sensor", "warn", "warn_ids", "goal", "action", "act_in", "obs_low",
+    "obs_high", "obs", "proxy", "counts", "flags", "mocap", "home", "limits", "contact_bit",
+    "contact_own", "cons", "constraint_bit", "constraint_own",
+)  # fmt: skip
+#: The loop's arrays, scalars and switches by name, as the compiled kernels receive them.
+Loop = namedtuple("Loop", LOOP_FIELDS)
+#: The sizes of the loop's arrays that a context row carries besides the addresses.
+SIZE_FIELDS = ("n", "nj", "n_site", "n_jnt", "n_q", "n_v", "n_u", "cfg_width", "n_rec", "n_col",
+               "n_sens", "n_warn", "n_warn_ids", "n_obs")  # fmt: skip
+#: Columns of a context row (int64), the compiled step's one argument: the :data:`Loop`'s
+#: fields (each array by its address) and the arrays' sizes (:data:`SIZE_FIELDS`).
+CTX = rows("Context", LOOP_FIELDS + SIZE_FIELDS)

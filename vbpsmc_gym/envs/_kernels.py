@@ -1,18 +1,20 @@
 """The compiled 1 kHz loop of :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv`.
 
-:func:`apply_action` turns the policy's action into the held command; :func:`substep`
-measures ``p(k)``, runs the servo law, writes the actuator controls and updates the step's
-safety statistics; :func:`run_substeps` runs a whole env step — the action, then ``substep``,
-MuJoCo's ``mj_step2`` and ``mj_step1`` called through their C addresses at every tick, then the
-observation — in one compiled call, and :func:`run_row` is that call on an env's context row
-(the addresses of its arrays, see ``C_*``), the one argument the env passes. The law itself is
-:func:`vbpsmc_gym.servos.kernels.tick`, the same code that ``Servo.step`` runs; the per-tick
-helpers are inlined into the loop (``inline="always"``), since calling them with ~20 array
-arguments each cost more than the servo law. The loop and the step are compiled without numba's
-reference counting (``_nrt=False``): they receive every array and allocate none, and the ~56
-``NRT_incref``/``NRT_decref`` calls per tick that numba otherwise keeps around the inlined
-helpers' array arguments cost as much as the servo and its bookkeeping (measured with gdb
-breakpoints on both; 123 -> 63 ns per tick for VB-PSMC in task space).
+Every kernel works on one :data:`~vbpsmc_gym.layouts.Loop`: the arrays, scalars and switches
+of one env's step, by name. :func:`run_row` builds it from an env's context row (the addresses
+of its arrays, :data:`~vbpsmc_gym.layouts.CTX`), the one argument the env passes, and runs a
+whole env step in one compiled call: :func:`begin` (the action becomes the held command), then
+at every tick :func:`tick` (measure ``p(k)``, the servo law, the actuator controls and the
+step's safety statistics), MuJoCo's ``mj_step2``, :func:`after_step2`, ``mj_step1`` (called
+through their C addresses) and :func:`ticked`, and finally :func:`end` (the proxy, the
+observation, the distance, the counts). The Python loop of the env runs the same kernels on
+the same row (:func:`begin_row` ...), with MuJoCo called through its bindings.
+
+The law itself is :func:`vbpsmc_gym.servos.kernels.tick`, the same code that ``Servo.step``
+runs. The per-tick helpers are inlined into the loop (``inline="always"``), and the loop and
+the step are compiled without numba's reference counting (``_nrt=False``): they receive every
+array and allocate none (``docs/speed.md`` has what both save). Every index is a name of
+:mod:`vbpsmc_gym.layouts`.
 """
 
 from __future__ import annotations
@@ -26,68 +28,52 @@ from numba.extending import intrinsic
 
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.envs._mjcall import call_model_data
-from vbpsmc_gym.servos.kernels import tick
+from vbpsmc_gym.layouts import (
+    CFG,
+    CTX,
+    INDEX,
+    LIMIT,
+    OBS,
+    OUT,
+    PARAM,
+    RECORD,
+    RECORD_SCALARS,
+    STATE,
+    STATS,
+    VIOLATIONS,
+    Loop,
+    record_slices,
+)
+from vbpsmc_gym.servos.kernels import tick as servo_tick
 
-# fcfg: float configuration: [speed threshold, power, force bounds (n), joint lows (nj),
-# joint highs (nj), ctrl lows (nj), ctrl highs (nj), command lows (n), command half-ranges (n)].
-SPEED_THR, POWER, FORCE_BOUND = 0, 1, 2
-# stats: per env step. RATE and DIST are the inputs of the rewards: the squared change of the
-# action and the end effector's distance from the goal (hypot of its offset DX, DY).
-SPEED_MAX, FORCE_MAX, FORCE_RATIO_MAX, N_SPEED, N_FORCE, N_LIMIT = range(6)
-N_CONTACT, CONTACT_MAX, UNSTABLE, N_DONE, INVALID, RATE, DX, DY, DIST = range(6, 15)
-N_STATS = 15
-# info["violations"]: its keys and the stats columns they count (the step's cost is 1 if any).
-VIOLATIONS = {"speed": N_SPEED, "force": N_FORCE, "joint_limit": N_LIMIT,
-              "contact": N_CONTACT, "invalid_action": INVALID}  # fmt: skip
+# Sizes of the layouts, as ints (numba's len() of a named tuple is not a constant).
+N_STATS, N_CTX, N_PARAM, N_STATE, N_OUT = len(STATS), len(CTX), len(PARAM), len(STATE), len(OUT)
+N_INDEX, N_CFG, N_LIMIT, N_RECORD = len(INDEX), len(CFG), len(LIMIT), len(RECORD)
 VIOLATION_COLUMNS = tuple(VIOLATIONS.values())
 N_COUNTS = len(VIOLATIONS)
-# Columns of a context row (int64): everything one env step needs, so that the step is a
-# one-argument call (numba's dispatch costs ~70 ns per argument, and there were 38). Addresses
-# of the env's arrays (float64 unless noted), MuJoCo's, scalars and shapes. Written by
-# VBPSMCArmEnv._bind(); the env holds every array whose address is in its row.
-(C_FN1, C_FN2, C_M, C_D, C_NSUB, C_LAW, C_AXIS, C_JOINT, C_RECORD, C_NOISY, C_SENSOR_ADR,
- C_WARN0, C_PRM, C_ST, C_OUT, C_CMD, C_P, C_XPOS, C_XANCHOR, C_XAXIS, C_QPOS, C_QVEL, C_CTRL,
- C_IDX, C_FCFG, C_STATS, C_JACP, C_REC, C_NOISE, C_SENSOR, C_WARN, C_WIDS, C_GOAL, C_ACTION,
- C_ACT_IN, C_OBS_LOW, C_OBS_HIGH, C_OBS, C_PROXY, C_COUNTS, C_N, C_NSITE, C_NJNT, C_NQ, C_NV,
- C_NU, C_NIDX, C_NFCFG, C_NREC, C_NCOL, C_NSENS, C_NWARN, C_NWIDS, C_NOBS, C_FLAGS, C_CBIT,
- C_COWN, C_MOCAP, C_HOME, C_CONS, C_XBIT, C_XOWN, C_LIMITS) = range(63)  # fmt: skip
-N_CTX = 63
-# C_FLAGS: address of the model's opt.disableflags (int32) if the step switches collision
-# detection with the obstacle (skip_parked_collisions), else 0; C_CBIT: MuJoCo's mjDSBL_CONTACT;
-# C_COWN: the model's own value of that bit; C_MOCAP, C_HOME: the obstacle's mocap_pos and its
-# parked position (3 doubles each). C_CONS: whether the step also switches the constraint stage
-# (switch_constraints); C_XBIT: mjDSBL_CONSTRAINT; C_XOWN: the model's own value of that bit;
-# C_LIMITS: a (3, nj) array of the joints' lower and upper limits and margins (±inf: none).
-# C_IDX, C_WIDS and C_COUNTS (the violation counts, VIOLATIONS' order) hold int64 arrays;
-# C_WARN MuJoCo's int32 warning counters, a strided view (every other int32 of mjData.warning).
-# rec columns: ee_pos (2), ee_vel (2), command (n), proxy (n), force (n), torque (nj), contact
-# force (1); record_fields() names them.
 
 
-def record_fields(n: int) -> dict[str, slice | int]:
-    """Columns of the substep record by ``info["substeps"]`` key (``n`` servo coordinates)."""
+def record_fields(n: int, nj: int = 2) -> dict[str, slice | int]:
+    """Columns of the substep record by ``info["substeps"]`` key (``n`` servo coordinates).
+
+    A slice per field, an int for the fields of one number (:data:`RECORD_SCALARS`).
+    """
     return {
-        "ee_pos": slice(0, 2),
-        "ee_vel": slice(2, 4),
-        "command": slice(4, 4 + n),
-        "proxy": slice(4 + n, 4 + 2 * n),
-        "force": slice(4 + 2 * n, 4 + 3 * n),
-        "torque": slice(4 + 3 * n, -1),
-        "contact_force": -1,
+        name: cols.start if name in RECORD_SCALARS else cols
+        for name, cols in record_slices(n, nj)[0].items()
     }
 
 
 @njit(cache=True, inline="always")
-def ee_jacobian(xpos, xanchor, xaxis, idx, jac):  # pragma: no cover - compiled
-    """x-y rows of the end-effector site Jacobian of a chain of hinge joints.
+def ee_jacobian(lp):  # pragma: no cover - compiled
+    """x-y rows of the end-effector site Jacobian of a chain of hinge joints, into ``lp.jac``.
 
     Column ``i`` is ``axis_i × (p_site − anchor_i)``, the formula of MuJoCo's ``mj_jac`` for a
     hinge; computed here because one compiled call is cheaper than ``mj_jacSite`` from Python.
     """
-    nj = (idx.shape[0] - 1) // 4
-    site = idx[0]
-    for i in range(nj):
-        jnt = idx[1 + 3 * nj + i]
+    xpos, xanchor, xaxis, jac, site = lp.xpos, lp.xanchor, lp.xaxis, lp.jac, lp.site
+    for i in range(lp.index.shape[1]):
+        jnt = lp.index[INDEX.joint, i]
         rx = xpos[site, 0] - xanchor[jnt, 0]
         ry = xpos[site, 1] - xanchor[jnt, 1]
         rz = xpos[site, 2] - xanchor[jnt, 2]
@@ -97,222 +83,265 @@ def ee_jacobian(xpos, xanchor, xaxis, idx, jac):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def observe(  # pragma: no cover - compiled
-    xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, low, high, jac, obs
-):
-    """Fill the observation vector (layout in the env's docstring), clipped into its bounds."""
-    nj = (idx.shape[0] - 1) // 4
-    site = idx[0]
-    ee_jacobian(xpos, xanchor, xaxis, idx, jac)
-    obs[0] = xpos[site, 0]
-    obs[1] = xpos[site, 1]
-    obs[2] = 0.0
-    obs[3] = 0.0
-    for i in range(nj):
-        qd = qvel[idx[1 + i]]
-        obs[2] += jac[0, i] * qd
-        obs[3] += jac[1, i] * qd
-        q = qpos[idx[1 + nj + i]]
-        obs[8 + i] = np.cos(q)
-        obs[8 + nj + i] = np.sin(q)
-        obs[8 + 2 * nj + i] = qd
+def observe(lp):  # pragma: no cover - compiled
+    """Fill ``lp.obs`` (:data:`~vbpsmc_gym.layouts.OBS`), clipped into its bounds."""
+    obs, qvel, jac = lp.obs, lp.qvel, lp.jac
+    ee_jacobian(lp)
+    obs[OBS.ee_pos] = lp.xpos[lp.site, 0]
+    obs[OBS.ee_pos + 1] = lp.xpos[lp.site, 1]
+    obs[OBS.ee_vel] = 0.0
+    obs[OBS.ee_vel + 1] = 0.0
+    for i in range(lp.index.shape[1]):
+        qd = qvel[lp.index[INDEX.dof, i]]
+        obs[OBS.ee_vel] += jac[0, i] * qd
+        obs[OBS.ee_vel + 1] += jac[1, i] * qd
+        q = lp.qpos[lp.index[INDEX.qpos, i]]
+        obs[OBS.cos_q + i] = np.cos(q)
+        obs[OBS.sin_q + i] = np.sin(q)
+        obs[OBS.qvel + i] = qd
     for j in range(2):
-        obs[4 + j] = goal[j]
-        obs[6 + j] = action[j]
+        obs[OBS.goal + j] = lp.goal[j]
+        obs[OBS.command + j] = lp.action[j]
+    low, high = lp.obs_low, lp.obs_high
     for k in range(obs.shape[0]):
         obs[k] = min(max(obs[k], low[k]), high[k])
 
 
 @njit(cache=True, inline="always")
-def apply_action(a_in, action, cmd, fcfg, stats, nj):  # pragma: no cover - compiled
-    """Clip the policy's action ``a_in`` into [-1, 1] and map it onto the command.
+def apply_action(lp):  # pragma: no cover - compiled
+    """Clip the policy's action ``lp.act_in`` into [-1, 1] and map it onto the command.
 
-    ``cmd = low + (action + 1) · half`` (the ranges in ``fcfg``). A non-finite action is not
-    applied: ``action`` and ``cmd`` keep the last valid values and ``stats[INVALID] = 1``.
-    ``stats[RATE]`` receives the squared change of the applied action (0 if not applied).
+    ``cmd = low + (action + 1) · half`` (``CFG.cmd_low``, ``CFG.cmd_half``). A non-finite
+    action is not applied: ``action`` and ``cmd`` keep the last valid values and
+    ``stats.invalid = 1``. ``stats.rate`` receives the squared change of the applied action
+    (0 if not applied).
     """
+    a_in, action, cmd, cfg, stats = lp.act_in, lp.action, lp.cmd, lp.cfg, lp.stats
     n = cmd.shape[0]
     valid = True
     for j in range(n):
         valid = valid and np.isfinite(a_in[j])
     rate = 0.0
     if valid:
-        lo = FORCE_BOUND + n + 4 * nj
         for j in range(n):
             a = min(max(a_in[j], -1.0), 1.0)
             d = a - action[j]
             rate += d * d
             action[j] = a
-            cmd[j] = fcfg[lo + j] + (a + 1.0) * fcfg[lo + n + j]
-    stats[RATE] = rate
-    stats[INVALID] = 0.0 if valid else 1.0
+            cmd[j] = cfg[CFG.cmd_low, j] + (a + 1.0) * cfg[CFG.cmd_half, j]
+    stats[STATS.rate] = rate
+    stats[STATS.invalid] = 0.0 if valid else 1.0
 
 
 @njit(cache=True, inline="always")
-def substep(  # pragma: no cover - compiled
-    law, axis, joint_space, prm, st, out, cmd, p, xpos, xanchor, xaxis, qpos, qvel, ctrl, idx,
-    fcfg, stats, jacp, rec, row, noise, noise_row,
-):  # fmt: skip
-    """One servo tick at the current (forward-computed) state.
+def tick(lp, i):  # pragma: no cover - compiled
+    """Tick ``i`` of the step: one servo tick at the current (forward-computed) state.
 
-    ``law``, ``axis``: servo law id and whether bounds are per coordinate; ``joint_space``:
-    servo the joint angles or the end-effector x-y position; ``prm``, ``st``, ``out``: the
-    servo's parameter, state and output arrays for one env; ``cmd``: the held command
-    ``p_d``; ``p``: scratch receiving ``p(k)``; ``xpos`` ... ``ctrl``: ``data`` arrays
-    (``ctrl`` is written); ``idx``: ``[site, dofs, qpos addresses, actuators, joint ids]``;
-    ``fcfg``: ``[speed threshold, power, force bounds (n), joint lows, joint highs]``;
-    ``stats``: step statistics, updated in place; ``jacp``: scratch ``(2, nj)`` Jacobian;
-    ``rec``, ``row``: substep record and its row (-1: no record); ``noise``, ``noise_row``:
-    encoder noise [rad] per joint and its row (-1: none), added to the measured angles (in
-    task space through the Jacobian, to first order: p + J δq).
+    Measures ``p(k)`` into ``lp.p`` (the joint angles, or the end effector's x-y), plus the
+    tick's encoder noise (``lp.noise[i]`` [rad] per joint where ``lp.noisy``; in task space
+    through the Jacobian, to first order: p + J δq); runs the servo law; writes the motors'
+    controls (``τ = f``, or ``τ = Jᵀ f`` in task space, within the control range, times the
+    power); updates the step's statistics and, where ``lp.record``, the record's row ``i``.
     """
-    n = cmd.shape[0]
-    nj = (idx.shape[0] - 1) // 4
-    site = idx[0]
-    ee_jacobian(xpos, xanchor, xaxis, idx, jacp)
+    n = lp.cmd.shape[0]
+    nj = lp.index.shape[1]
+    xpos, qpos, qvel, index, cfg, stats, jacp = (
+        lp.xpos, lp.qpos, lp.qvel, lp.index, lp.cfg, lp.stats, lp.jac
+    )  # fmt: skip
+    p, st, out, rec, rc = lp.p, lp.state, lp.out, lp.rec, lp.rec_cols
+    site = lp.site
+    row = i if lp.record else -1
+    ee_jacobian(lp)
     # True end-effector velocity J q̇ (not the servo's backward difference).
     vx = 0.0
     vy = 0.0
-    for i in range(nj):
-        qd = qvel[idx[1 + i]]
-        vx += jacp[0, i] * qd
-        vy += jacp[1, i] * qd
-    if joint_space:
+    for k in range(nj):
+        qd = qvel[index[INDEX.dof, k]]
+        vx += jacp[0, k] * qd
+        vy += jacp[1, k] * qd
+    if lp.joint_space:
         for j in range(n):
-            p[j] = qpos[idx[1 + nj + j]]
+            p[j] = qpos[index[INDEX.qpos, j]]
     else:
         p[0] = xpos[site, 0]
         p[1] = xpos[site, 1]
-    if noise_row >= 0:
-        for i in range(nj):
-            dq = noise[noise_row, i]
-            if joint_space:
-                p[i] += dq
+    if lp.noisy:
+        for k in range(nj):
+            dq = lp.noise[i, k]
+            if lp.joint_space:
+                p[k] += dq
             else:
-                p[0] += jacp[0, i] * dq
-                p[1] += jacp[1, i] * dq
-    tick(law, axis, prm, st, cmd, p, out)
-    power = fcfg[POWER]
-    ctrl_lo = FORCE_BOUND + n + 2 * nj
-    for i in range(nj):
-        if joint_space:
-            tau = out[0, i]
+                p[0] += jacp[0, k] * dq
+                p[1] += jacp[1, k] * dq
+    servo_tick(lp.law, lp.axis, lp.params, st, lp.cmd, p, out)
+    power = cfg[CFG.power, 0]
+    for k in range(nj):
+        if lp.joint_space:
+            tau = out[OUT.f, k]
         else:
             tau = (
-                jacp[0, i] * out[0, 0] + jacp[1, i] * out[0, 1]
+                jacp[0, k] * out[OUT.f, 0] + jacp[1, k] * out[OUT.f, 1]
             )  # τ = Jᵀ f (statically equivalent)
         # What the motor delivers: its torque limit (MuJoCo would clamp ctrl the same way),
         # times the power available.
-        tau = power * min(max(tau, fcfg[ctrl_lo + i]), fcfg[ctrl_lo + nj + i])
-        ctrl[idx[1 + 2 * nj + i]] = tau
+        tau = power * min(max(tau, cfg[CFG.ctrl_low, k]), cfg[CFG.ctrl_high, k])
+        lp.ctrl[index[INDEX.actuator, k]] = tau
         if row >= 0:
-            rec[row, 4 + 3 * n + i] = tau
+            rec[row, rc[RECORD.torque] + k] = tau
     speed = np.sqrt(vx * vx + vy * vy)
-    if speed > stats[SPEED_MAX]:
-        stats[SPEED_MAX] = speed
-    if speed > fcfg[SPEED_THR]:
-        stats[N_SPEED] += 1.0
+    if speed > stats[STATS.speed_max]:
+        stats[STATS.speed_max] = speed
+    if speed > cfg[CFG.speed_thr, 0]:
+        stats[STATS.n_speed] += 1.0
     sq = 0.0
     ratio = 0.0
     for j in range(n):
-        sq += out[0, j] * out[0, j]
-        if axis:
-            ratio = max(ratio, abs(out[0, j]) / fcfg[FORCE_BOUND + j])
+        sq += out[OUT.f, j] * out[OUT.f, j]
+        if lp.axis:
+            ratio = max(ratio, abs(out[OUT.f, j]) / cfg[CFG.force_bound, j])
     fnorm = np.sqrt(sq)
-    if not axis:
-        ratio = fnorm / fcfg[FORCE_BOUND]
-    if fnorm > stats[FORCE_MAX]:
-        stats[FORCE_MAX] = fnorm
-    if ratio > stats[FORCE_RATIO_MAX]:
-        stats[FORCE_RATIO_MAX] = ratio
+    if not lp.axis:
+        ratio = fnorm / cfg[CFG.force_bound, 0]
+    if fnorm > stats[STATS.force_max]:
+        stats[STATS.force_max] = fnorm
+    if ratio > stats[STATS.force_ratio_max]:
+        stats[STATS.force_ratio_max] = ratio
     if ratio > 1.0 + 1e-9:  # 1e-9: the saturation's own rounding is not a violation
-        stats[N_FORCE] += 1.0
-    lo = FORCE_BOUND + n
-    for i in range(nj):
-        q = qpos[idx[1 + nj + i]]
-        if q < fcfg[lo + i] or q > fcfg[lo + nj + i]:
-            stats[N_LIMIT] += 1.0
+        stats[STATS.n_force] += 1.0
+    for k in range(nj):
+        q = qpos[index[INDEX.qpos, k]]
+        if q < cfg[CFG.joint_low, k] or q > cfg[CFG.joint_high, k]:
+            stats[STATS.n_limit] += 1.0
             break
     if row >= 0:
-        rec[row, 0] = xpos[site, 0]
-        rec[row, 1] = xpos[site, 1]
-        rec[row, 2] = vx
-        rec[row, 3] = vy
+        rec[row, rc[RECORD.ee_pos]] = xpos[site, 0]
+        rec[row, rc[RECORD.ee_pos] + 1] = xpos[site, 1]
+        rec[row, rc[RECORD.ee_vel]] = vx
+        rec[row, rc[RECORD.ee_vel] + 1] = vy
         for j in range(n):
-            rec[row, 4 + j] = cmd[j]
-            rec[row, 4 + n + j] = p[j] + st[1, j] / prm[3, j]  # proxy, eq. (14e)
-            rec[row, 4 + 2 * n + j] = out[0, j]
+            rec[row, rc[RECORD.command] + j] = lp.cmd[j]
+            # proxy, eq. (14e)
+            rec[row, rc[RECORD.proxy] + j] = p[j] + st[STATE.da, j] / lp.params[PARAM.T, j]
+            rec[row, rc[RECORD.force] + j] = out[OUT.f, j]
 
 
 @njit(cache=True, inline="always")
-def after_step2(sensordata, sensor_adr, stats, rec, row):  # pragma: no cover - compiled
-    """Count the obstacle contact that ``mj_step2`` just resolved at this tick's state.
+def after_step2(lp, i):  # pragma: no cover - compiled
+    """After ``mj_step2`` of tick ``i``: the obstacle contact it resolved, the constraint switch.
 
-    Reads MuJoCo's contact sensor (``found``, then the net force in the world frame).
+    Reads MuJoCo's contact sensor (``found``, then the net force in the world frame); with
+    ``lp.cons``, switches the constraint stage for the ``mj_step1`` that follows
+    (:func:`switch_constraints`).
     """
-    found = sensordata[sensor_adr]
+    sensordata, adr, stats = lp.sensor, lp.sensor_adr, lp.stats
+    found = sensordata[adr]
     force = 0.0
     if found > 0:
-        fx, fy, fz = (
-            sensordata[sensor_adr + 1],
-            sensordata[sensor_adr + 2],
-            sensordata[sensor_adr + 3],
-        )
+        fx, fy, fz = sensordata[adr + 1], sensordata[adr + 2], sensordata[adr + 3]
         force = np.sqrt(fx * fx + fy * fy + fz * fz)
-        stats[N_CONTACT] += 1.0
-        if force > stats[CONTACT_MAX]:
-            stats[CONTACT_MAX] = force
-    if row >= 0:
-        rec[row, rec.shape[1] - 1] = force
+        stats[STATS.n_contact] += 1.0
+        if force > stats[STATS.contact_max]:
+            stats[STATS.contact_max] = force
+    if lp.record:
+        lp.rec[i, lp.rec_cols[RECORD.contact_force]] = force
+    if lp.cons:
+        switch_constraints(lp)
 
 
 @njit(cache=True, inline="always")
-def set_flag(flags, bit, value):  # pragma: no cover - compiled
-    """``bit`` of ``flags[0]`` (the model's ``opt.disableflags``) set to ``value`` (0 or bit)."""
-    flags[0] = (flags[0] & ~bit) | value
-
-
-@njit(cache=True, inline="always")
-def switch_collisions(flags, bit, own, mocap, home):  # pragma: no cover - compiled
-    """Collision detection off (``bit`` set in ``flags[0]``) while the obstacle is parked.
-
-    Parked means at ``home``, where nothing can reach it; elsewhere the bit is the model's own
-    (``own``). Decided from the obstacle's ``mocap_pos`` at every step, so a position written
-    into ``data.mocap_pos`` directly counts as well as one from ``place_obstacle``. The
-    contacts of the step's first tick come from the last ``mj_step1``, as without the switch.
-    """
-    parked = mocap[0] == home[0] and mocap[1] == home[1] and mocap[2] == home[2]
-    set_flag(flags, bit, bit if parked else own)
-
-
-@njit(cache=True, inline="always")
-def switch_constraints(flags, contact_bit, bit, own, qpos, idx, limits):  # pragma: no cover
-    """The constraint stage off (``bit`` in ``flags[0]``) while MuJoCo would make no constraint.
+def switch_constraints(lp):  # pragma: no cover - compiled
+    """The constraint stage off (``lp.constraint_bit`` in ``lp.flags[0]``) where none is made.
 
     Called before each ``mj_step1``, which makes the constraints of the tick (``mj_step2``
-    solves them): with collision detection off (``contact_bit``: the obstacle parked) and
+    solves them): with collision detection off (``lp.contact_bit``: the obstacle parked) and
     every joint inside its limits, by MuJoCo's own test (``mj_instantiateLimit``: a limit
     is active when ``q - low < margin`` or ``high - q < margin``), there is none, and
     ``mj_step2`` with no constraint takes the unconstrained acceleration either way. Only for
     models whose constraints are these joints' limits and contacts (the env checks). Else, and
-    after the step's ticks, the bit is the model's own (``own``).
+    after the step's ticks, the bit is the model's own (``lp.constraint_own``).
     """
-    free = (flags[0] & contact_bit) != 0
-    nj = limits.shape[1]
-    for i in range(nj):
-        q = qpos[idx[1 + nj + i]]
-        if q - limits[0, i] < limits[2, i] or limits[1, i] - q < limits[2, i]:
+    flags, limits = lp.flags, lp.limits
+    free = (flags[0] & lp.contact_bit) != 0
+    for k in range(limits.shape[1]):
+        q = lp.qpos[lp.index[INDEX.qpos, k]]
+        if q - limits[LIMIT.low, k] < limits[LIMIT.margin, k] or (
+            limits[LIMIT.high, k] - q < limits[LIMIT.margin, k]
+        ):
             free = False
-    set_flag(flags, bit, bit if free else own)
+    set_flag(flags, lp.constraint_bit, lp.constraint_bit if free else lp.constraint_own)
 
 
 @njit(cache=True, inline="always")
-def diverged(warning_number, warning_ids, baseline):  # pragma: no cover - compiled
-    """Whether MuJoCo's divergence warnings rose above ``baseline`` (it then reset mjData)."""
+def ticked(lp, i):  # pragma: no cover - compiled
+    """After ``mj_step1`` of tick ``i``: count it; True (``stats.unstable = 1``) if diverged.
+
+    MuJoCo's divergence warnings rose above ``lp.warnings0`` (their count at reset): it then
+    reset mjData.
+    """
+    lp.stats[STATS.n_done] = i + 1
     total = 0
-    for w in warning_ids:
-        total += warning_number[w]
-    return total > baseline
+    for w in lp.warn_ids:
+        total += lp.warn[w]
+    if total > lp.warnings0:
+        lp.stats[STATS.unstable] = 1.0
+        return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def begin(lp):  # pragma: no cover - compiled
+    """Before the ticks: the collision switch (:func:`switch_collisions`), the action.
+
+    Collision detection is switched from where the obstacle is where ``lp.flags`` holds the
+    model's flags (empty: not switched); the statistics are zeroed and the policy's action
+    becomes the held command (:func:`apply_action`).
+    """
+    if lp.flags.shape[0]:
+        switch_collisions(lp.flags, lp.contact_bit, lp.contact_own, lp.mocap, lp.home)
+    lp.stats[:] = 0.0
+    apply_action(lp)
+
+
+@njit(cache=True, inline="always")
+def end(lp):  # pragma: no cover - compiled
+    """After the ticks: the model's own flags, the proxy, the observation, distance, counts.
+
+    With ``lp.cons`` the constraint bit is the model's own again (``mj_forward`` between steps
+    sees every constraint). Writes ``p_s(k) = p(k) + ∇a(k)/T`` (eq. 14e) into ``lp.proxy``,
+    the observation of the new state into ``lp.obs``, the end effector's offset from the goal
+    into ``stats.dx``, ``stats.dy`` and its length (:func:`hypot`) into ``stats.dist``, and the
+    violation counts as integers into ``lp.counts`` (the env's ``info["violations"]``:
+    Python's ``int()`` of five floats cost more than reading them).
+    """
+    if lp.cons:
+        set_flag(lp.flags, lp.constraint_bit, lp.constraint_own)
+    st, prm, stats, obs = lp.state, lp.params, lp.stats, lp.obs
+    for j in range(lp.proxy.shape[0]):
+        lp.proxy[j] = st[STATE.p_prev, j] + st[STATE.da, j] / prm[PARAM.T, j]
+    observe(lp)
+    stats[STATS.dx] = obs[OBS.ee_pos] - lp.goal[0]
+    stats[STATS.dy] = obs[OBS.ee_pos + 1] - lp.goal[1]
+    stats[STATS.dist] = hypot(stats[STATS.dx], stats[STATS.dy])
+    for j, k in enumerate(VIOLATION_COLUMNS):
+        lp.counts[j] = np.int64(stats[k])
+
+
+@njit(cache=True, _nrt=False)
+def run_substeps(lp):  # pragma: no cover - compiled
+    """One env step: :func:`begin`, ``lp.n_sub`` ticks with MuJoCo in between, :func:`end`.
+
+    Stops early, with ``stats.unstable = 1``, as soon as MuJoCo reports a diverged state;
+    ``stats.n_done`` holds the number of ticks run.
+    """
+    begin(lp)
+    for i in range(lp.n_sub):
+        tick(lp, i)
+        call_model_data(lp.fn_step2, lp.model, lp.data)
+        after_step2(lp, i)
+        call_model_data(lp.fn_step1, lp.model, lp.data)
+        if ticked(lp, i):
+            break
+    end(lp)
 
 
 def _pointer_cast(element: types.Type, ir_element: ir.Type):
@@ -335,70 +364,110 @@ _i64_ptr = _pointer_cast(types.int64, ir.IntType(64))
 _i32_ptr = _pointer_cast(types.int32, ir.IntType(32))
 
 
+@njit(cache=True, inline="always")
+def loop_of(c):  # pragma: no cover - compiled
+    """The :data:`~vbpsmc_gym.layouts.Loop` of the context row ``c``: its arrays by address."""
+    n, nj = c[CTX.n], c[CTX.nj]
+    n_flags = 1 if c[CTX.flags] else 0  # no switch: an empty array (at address 0)
+    return Loop(
+        fn_step1=c[CTX.fn_step1],
+        fn_step2=c[CTX.fn_step2],
+        model=c[CTX.model],
+        data=c[CTX.data],
+        n_sub=c[CTX.n_sub],
+        law=c[CTX.law],
+        axis=c[CTX.axis] != 0,
+        joint_space=c[CTX.joint_space] != 0,
+        record=c[CTX.record] != 0,
+        noisy=c[CTX.noisy] != 0,
+        site=c[CTX.site],
+        sensor_adr=c[CTX.sensor_adr],
+        warnings0=c[CTX.warnings0],
+        params=carray(_f64_ptr(c[CTX.params]), (N_PARAM, n)),
+        state=carray(_f64_ptr(c[CTX.state]), (N_STATE, n)),
+        out=carray(_f64_ptr(c[CTX.out]), (N_OUT, n)),
+        cmd=carray(_f64_ptr(c[CTX.cmd]), n),
+        p=carray(_f64_ptr(c[CTX.p]), n),
+        xpos=carray(_f64_ptr(c[CTX.xpos]), (c[CTX.n_site], 3)),
+        xanchor=carray(_f64_ptr(c[CTX.xanchor]), (c[CTX.n_jnt], 3)),
+        xaxis=carray(_f64_ptr(c[CTX.xaxis]), (c[CTX.n_jnt], 3)),
+        qpos=carray(_f64_ptr(c[CTX.qpos]), c[CTX.n_q]),
+        qvel=carray(_f64_ptr(c[CTX.qvel]), c[CTX.n_v]),
+        ctrl=carray(_f64_ptr(c[CTX.ctrl]), c[CTX.n_u]),
+        index=carray(_i64_ptr(c[CTX.index]), (N_INDEX, nj)),
+        cfg=carray(_f64_ptr(c[CTX.cfg]), (N_CFG, c[CTX.cfg_width])),
+        stats=carray(_f64_ptr(c[CTX.stats]), N_STATS),
+        jac=carray(_f64_ptr(c[CTX.jac]), (2, nj)),
+        rec=carray(_f64_ptr(c[CTX.rec]), (c[CTX.n_rec], c[CTX.n_col])),
+        rec_cols=carray(_i64_ptr(c[CTX.rec_cols]), N_RECORD + 1),
+        noise=carray(_f64_ptr(c[CTX.noise]), (c[CTX.n_sub], nj)),
+        sensor=carray(_f64_ptr(c[CTX.sensor]), c[CTX.n_sens]),
+        warn=carray(_i32_ptr(c[CTX.warn]), (c[CTX.n_warn], 2))[:, 0],
+        warn_ids=carray(_i64_ptr(c[CTX.warn_ids]), c[CTX.n_warn_ids]),
+        goal=carray(_f64_ptr(c[CTX.goal]), 2),
+        action=carray(_f64_ptr(c[CTX.action]), n),
+        act_in=carray(_f64_ptr(c[CTX.act_in]), n),
+        obs_low=carray(_f64_ptr(c[CTX.obs_low]), c[CTX.n_obs]),
+        obs_high=carray(_f64_ptr(c[CTX.obs_high]), c[CTX.n_obs]),
+        obs=carray(_f64_ptr(c[CTX.obs]), c[CTX.n_obs]),
+        proxy=carray(_f64_ptr(c[CTX.proxy]), n),
+        counts=carray(_i64_ptr(c[CTX.counts]), N_COUNTS),
+        flags=carray(_i32_ptr(c[CTX.flags]), n_flags),
+        mocap=carray(_f64_ptr(c[CTX.mocap]), 3),
+        home=carray(_f64_ptr(c[CTX.home]), 3),
+        limits=carray(_f64_ptr(c[CTX.limits]), (N_LIMIT, nj)),
+        contact_bit=np.int32(c[CTX.contact_bit]),
+        contact_own=np.int32(c[CTX.contact_own]),
+        cons=c[CTX.cons] != 0,
+        constraint_bit=np.int32(c[CTX.constraint_bit]),
+        constraint_own=np.int32(c[CTX.constraint_own]),
+    )
+
+
 @njit(cache=True)
 def run_row(c):  # pragma: no cover - compiled
-    """:func:`run_substeps` on the arrays and scalars of the context row ``c`` (``C_*``)."""
-    n, nj = c[C_N], (c[C_NIDX] - 1) // 4
-    n_flags = 1 if c[C_FLAGS] else 0  # no switch: an empty array (at address 0)
-    run_substeps(
-        c[C_FN1], c[C_FN2], c[C_M], c[C_D], c[C_NSUB], c[C_LAW], c[C_AXIS] != 0,
-        c[C_JOINT] != 0, carray(_f64_ptr(c[C_PRM]), (7, n)), carray(_f64_ptr(c[C_ST]), (4, n)),
-        carray(_f64_ptr(c[C_OUT]), (4, n)), carray(_f64_ptr(c[C_CMD]), n),
-        carray(_f64_ptr(c[C_P]), n), carray(_f64_ptr(c[C_XPOS]), (c[C_NSITE], 3)),
-        carray(_f64_ptr(c[C_XANCHOR]), (c[C_NJNT], 3)),
-        carray(_f64_ptr(c[C_XAXIS]), (c[C_NJNT], 3)), carray(_f64_ptr(c[C_QPOS]), c[C_NQ]),
-        carray(_f64_ptr(c[C_QVEL]), c[C_NV]), carray(_f64_ptr(c[C_CTRL]), c[C_NU]),
-        carray(_i64_ptr(c[C_IDX]), c[C_NIDX]), carray(_f64_ptr(c[C_FCFG]), c[C_NFCFG]),
-        carray(_f64_ptr(c[C_STATS]), N_STATS), carray(_f64_ptr(c[C_JACP]), (2, nj)),
-        carray(_f64_ptr(c[C_REC]), (c[C_NREC], c[C_NCOL])), c[C_RECORD] != 0,
-        carray(_f64_ptr(c[C_NOISE]), (c[C_NSUB], nj)), c[C_NOISY] != 0,
-        carray(_f64_ptr(c[C_SENSOR]), c[C_NSENS]), c[C_SENSOR_ADR],
-        carray(_i32_ptr(c[C_WARN]), (c[C_NWARN], 2))[:, 0],
-        carray(_i64_ptr(c[C_WIDS]), c[C_NWIDS]), c[C_WARN0],
-        carray(_f64_ptr(c[C_GOAL]), 2), carray(_f64_ptr(c[C_ACTION]), n),
-        carray(_f64_ptr(c[C_ACT_IN]), n), carray(_f64_ptr(c[C_OBS_LOW]), c[C_NOBS]),
-        carray(_f64_ptr(c[C_OBS_HIGH]), c[C_NOBS]),
-        carray(_f64_ptr(c[C_OBS]), c[C_NOBS]), carray(_f64_ptr(c[C_PROXY]), n),
-        carray(_i64_ptr(c[C_COUNTS]), N_COUNTS),
-        carray(_i32_ptr(c[C_FLAGS]), n_flags), np.int32(c[C_CBIT]),
-        np.int32(c[C_COWN]), carray(_f64_ptr(c[C_MOCAP]), 3), carray(_f64_ptr(c[C_HOME]), 3),
-        c[C_CONS] != 0, np.int32(c[C_XBIT]), np.int32(c[C_XOWN]),
-        carray(_f64_ptr(c[C_LIMITS]), (3, nj)),
-    )  # fmt: skip
+    """:func:`run_substeps` on the loop of the context row ``c`` (one env step)."""
+    run_substeps(loop_of(c))
 
 
-@njit(cache=True, _nrt=False)
-def run_substeps(  # pragma: no cover - compiled
-    fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
-    xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
-    sensordata, sensor_adr, warning_number, warning_ids, warnings0, goal, action, a_in, obs_low,
-    obs_high, obs, proxy, counts, flags, contact_bit, contact_own, mocap, home, cons,
-    constraint_bit, constraint_own, limits,
-):  # fmt: skip
-    """One env step: the action, ``n_sub`` times servo tick, ``mj_step2``, ``mj_step1``; the obs.
+# The Python loop's steps, each on the context row: the same kernels as run_row's, with
+# MuJoCo's mj_step2 and mj_step1 called through the bindings in between. (Functions that
+# make arrays, carray's included, need numba's reference counting: only run_substeps, which
+# receives them, is compiled without it.)
+@njit(cache=True)
+def begin_row(c):  # pragma: no cover - compiled
+    """:func:`begin` on the loop of the context row ``c``."""
+    begin(loop_of(c))
 
-    The policy's action ``a_in`` first becomes the held command (:func:`apply_action`), and
-    collision detection is switched from where the obstacle is (:func:`switch_collisions`,
-    where ``flags`` holds the model's flags; empty: not switched), and with ``cons`` the
-    constraint stage at every tick (:func:`switch_constraints`). Stops early, with
-    ``stats[UNSTABLE] = 1``, as soon as MuJoCo reports a diverged state; ``stats[N_DONE]``
-    holds the number of ticks run. Finally :func:`finish` writes the proxy, the observation of
-    the new state and the end effector's offset from the goal.
-    """
-    if flags.shape[0]:
-        switch_collisions(flags, contact_bit, contact_own, mocap, home)
-    stats[:] = 0.0
-    apply_action(a_in, action, cmd, fcfg, stats, jacp.shape[1])
-    _loop(
-        fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
-        xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
-        sensordata, sensor_adr, warning_number, warning_ids, warnings0, flags, contact_bit,
-        cons, constraint_bit, constraint_own, limits,
-    )  # fmt: skip
-    if cons:  # between steps the model's flags are its own (mj_forward sees every constraint)
-        set_flag(flags, constraint_bit, constraint_own)
-    finish(st, prm, proxy, xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low,
-           obs_high, jacp, obs, stats, counts)  # fmt: skip
+
+@njit(cache=True)
+def tick_row(c, i):  # pragma: no cover - compiled
+    """:func:`tick` ``i`` on the loop of the context row ``c``."""
+    tick(loop_of(c), i)
+
+
+@njit(cache=True)
+def after_step2_row(c, i):  # pragma: no cover - compiled
+    """:func:`after_step2` of tick ``i`` on the loop of the context row ``c``."""
+    after_step2(loop_of(c), i)
+
+
+@njit(cache=True)
+def ticked_row(c, i):  # pragma: no cover - compiled
+    """:func:`ticked` ``i`` on the loop of the context row ``c``: whether MuJoCo diverged."""
+    return ticked(loop_of(c), i)
+
+
+@njit(cache=True)
+def end_row(c):  # pragma: no cover - compiled
+    """:func:`end` on the loop of the context row ``c``."""
+    end(loop_of(c))
+
+
+@njit(cache=True)
+def observe_row(c):  # pragma: no cover - compiled
+    """:func:`observe` on the loop of the context row ``c`` (into its ``obs``)."""
+    observe(loop_of(c))
 
 
 _T27 = 134217729.0  # 2**27 + 1: Veltkamp's constant, splits a double into two 26-bit halves
@@ -459,48 +528,19 @@ def hypot(x: float, y: float) -> float:  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def finish(  # pragma: no cover - compiled
-    st, prm, proxy, xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low, obs_high, jacp,
-    obs, stats, counts,
-):  # fmt: skip
-    """After the ticks: the proxy, the observation, the offset from the goal, the counts.
+def set_flag(flags, bit, value):  # pragma: no cover - compiled
+    """``bit`` of ``flags[0]`` (the model's ``opt.disableflags``) set to ``value`` (0 or bit)."""
+    flags[0] = (flags[0] & ~bit) | value
 
-    Writes ``p_s(k) = p(k) + ∇a(k)/T`` (eq. 14e) into ``proxy``, the observation of the new
-    state into ``obs``, the end effector's offset from the goal into ``stats[DX]``,
-    ``stats[DY]`` and its length (:func:`hypot`) into ``stats[DIST]``, and the violation counts
-    as integers into ``counts`` (the env's ``info["violations"]``: Python's ``int()`` of five
-    floats cost more than reading them).
+
+@njit(cache=True, inline="always")
+def switch_collisions(flags, bit, own, mocap, home):  # pragma: no cover - compiled
+    """Collision detection off (``bit`` set in ``flags[0]``) while the obstacle is parked.
+
+    Parked means at ``home``, where nothing can reach it; elsewhere the bit is the model's own
+    (``own``). Decided from the obstacle's ``mocap_pos`` at every step, so a position written
+    into ``data.mocap_pos`` directly counts as well as one from ``place_obstacle``. The
+    contacts of the step's first tick come from the last ``mj_step1``, as without the switch.
     """
-    for j in range(proxy.shape[0]):
-        proxy[j] = st[2, j] + st[1, j] / prm[3, j]
-    observe(xpos, xanchor, xaxis, qpos, qvel, idx, goal, action, obs_low, obs_high, jacp, obs)
-    stats[DX] = obs[0] - goal[0]  # obs[0:2]: the end-effector position
-    stats[DY] = obs[1] - goal[1]
-    stats[DIST] = hypot(stats[DX], stats[DY])
-    for j, k in enumerate(VIOLATION_COLUMNS):
-        counts[j] = np.int64(stats[k])
-
-
-@njit(cache=True, _nrt=False)
-def _loop(  # pragma: no cover - compiled
-    fn_step1, fn_step2, m_ptr, d_ptr, n_sub, law, axis, joint_space, prm, st, out, cmd, p,
-    xpos, xanchor, xaxis, qpos, qvel, ctrl, idx, fcfg, stats, jacp, rec, record, noise, noisy,
-    sensordata, sensor_adr, warning_number, warning_ids, warnings0, flags, contact_bit, cons,
-    constraint_bit, constraint_own, limits,
-):  # fmt: skip
-    for i in range(n_sub):
-        row = i if record else -1
-        substep(
-            law, axis, joint_space, prm, st, out, cmd, p, xpos, xanchor, xaxis, qpos, qvel,
-            ctrl, idx, fcfg, stats, jacp, rec, row, noise, i if noisy else -1,
-        )  # fmt: skip
-        call_model_data(fn_step2, m_ptr, d_ptr)
-        after_step2(sensordata, sensor_adr, stats, rec, row)
-        if cons:
-            switch_constraints(flags, contact_bit, constraint_bit, constraint_own, qpos, idx,
-                               limits)  # fmt: skip
-        call_model_data(fn_step1, m_ptr, d_ptr)
-        stats[N_DONE] = i + 1
-        if diverged(warning_number, warning_ids, warnings0):
-            stats[UNSTABLE] = 1.0
-            return
+    parked = mocap[0] == home[0] and mocap[1] == home[1] and mocap[2] == home[2]
+    set_flag(flags, bit, bit if parked else own)

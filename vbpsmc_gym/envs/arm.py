@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import ctypes
 import itertools
 import math
 import numbers
+import operator
 import os
 import warnings
 from collections.abc import Mapping, Sequence
@@ -20,6 +20,18 @@ from vbpsmc_gym import has_display
 from vbpsmc_gym.assets import model_path
 from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs import _mjcall
+from vbpsmc_gym.layouts import (
+    CFG,
+    CTX,
+    INDEX,
+    LIMIT,
+    N_OBS,
+    OBS_SLICES,
+    PARAM,
+    STATS,
+    VIOLATIONS,
+    record_offsets,
+)
 from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo
 
 SPACES = ("task", "joint")
@@ -114,6 +126,16 @@ def _arena_floor(path: str, model: mujoco.MjModel) -> int:
 
 class PythonLoopWarning(RuntimeWarning):
     """An env steps its 1 kHz loop in Python (its ``python_loop_reason`` says why)."""
+
+
+# The statistics a step's info reads, in this order.
+_STEP_STATS = operator.itemgetter(
+    STATS.speed_max, STATS.force_max, STATS.force_ratio_max, STATS.contact_max, STATS.unstable,
+    STATS.n_done, STATS.rate, STATS.dist,
+)  # fmt: skip
+# step() unpacks the counts in this order.
+if tuple(VIOLATIONS) != ("speed", "force", "joint_limit", "contact", "invalid_action"):
+    raise ImportError("VBPSMCArmEnv.step spells out the violations in another order")
 
 
 def _check_servo_T(servo: Servo, timestep: float) -> None:
@@ -373,9 +395,14 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self.set_servo(servo, servo_params)
 
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        high = np.array([0.7, 0.7, 10, 10, *self.goal_region[1], 1, 1, 1, 1, 1, 1, 50, 50], float)
-        low = -high
-        low[4:6] = self.goal_region[0]
+        bounds = {"ee_pos": 0.7, "ee_vel": 10.0, "command": 1.0, "cos_q": 1.0, "sin_q": 1.0,
+                  "qvel": 50.0}  # fmt: skip
+        low, high = np.empty(N_OBS), np.empty(N_OBS)
+        for name, cols in OBS_SLICES.items():
+            if name == "goal":
+                low[cols], high[cols] = self.goal_region
+            else:
+                low[cols], high[cols] = -bounds[name], bounds[name]
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
 
         self._warning_ids = np.array(_WARNINGS, dtype=np.int64)
@@ -396,9 +423,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._obs = np.zeros(self.observation_space.shape)
         self._proxy = np.zeros(2)
         self._p = np.zeros(2)
-        self._stats = np.zeros(kern.N_STATS)
-        self._counts = np.zeros(kern.N_COUNTS, dtype=np.int64)  # info["violations"]
-        n_rec = 4 + 3 * 2 + len(JOINTS) + 1
+        self._stats = np.zeros(len(STATS))
+        self._counts = np.zeros(len(VIOLATIONS), dtype=np.int64)  # info["violations"]
+        self._rec_cols = np.array(record_offsets(2, len(JOINTS)), dtype=np.int64)
+        n_rec = int(self._rec_cols[-1])
         self._rec = np.zeros((self.n_substeps, n_rec))
         self._no_rec = np.zeros((1, n_rec))
         self._goal = np.zeros(2)
@@ -422,7 +450,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         # The context row of the compiled step (_kernels.C_*): the addresses of the arrays
         # above, the servo's and MuJoCo's. _bind() writes it; step() re-binds whenever the
         # servo's arrays, the force configuration or record_substeps changed.
-        self._ctx = np.zeros(kern.N_CTX, dtype=np.int64)
+        self._ctx = np.zeros(len(CTX), dtype=np.int64)
         self._bound: tuple[Any, ...] = (None,) * 7
         self._held: dict[int, np.ndarray] = {}  # the row (-1) and each address's array
         self._renderer: mujoco.Renderer | None = None
@@ -469,7 +497,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if not 0.0 <= value <= 1.0:
             raise ValueError(f"power must be in [0, 1], got {value!r}")
         self._power = value
-        self._fcfg[kern.POWER] = value
+        self._cfg[CFG.power, 0] = value
 
     @property
     def sensor_noise(self) -> float:
@@ -482,7 +510,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if not (value >= 0.0 and math.isfinite(value)):
             raise ValueError(f"sensor_noise must be >= 0 and finite [rad], got {value!r}")
         self._sensor_noise = value
-        self._ctx[kern.C_NOISY] = value > 0.0
+        self._ctx[CTX.noisy] = value > 0.0
 
     # ----------------------------------------------------------------------------- set-up
     def _lookup_ids(self) -> None:
@@ -511,9 +539,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._jnt_ids = np.array(ids)
         # MuJoCo's limit test per joint (mj_instantiateLimit): lower, upper limit, margin.
         limited = m.jnt_limited[ids].astype(bool)
-        self._limits = np.array([np.where(limited, m.jnt_range[ids, 0], -np.inf),
-                                 np.where(limited, m.jnt_range[ids, 1], np.inf),
-                                 m.jnt_margin[ids]])  # fmt: skip
+        self._limits = np.zeros((len(LIMIT), len(ids)))
+        self._limits[LIMIT.low] = np.where(limited, m.jnt_range[ids, 0], -np.inf)
+        self._limits[LIMIT.high] = np.where(limited, m.jnt_range[ids, 1], np.inf)
+        self._limits[LIMIT.margin] = m.jnt_margin[ids]
         # Every joint must move the end effector (a serial chain), for ee_jacobian().
         for jid in ids:
             body, ancestors = m.site_bodyid[site], set()
@@ -522,7 +551,9 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                 body = m.body_parentid[body]
             if m.jnt_bodyid[jid] not in ancestors:
                 raise ValueError(f"joint {mujoco.mj_id2name(m, 3, jid)!r} does not move {SITE!r}")
-        self._idx = np.array([site, *self._dofs, *self._qadr, *act, *ids], dtype=np.int64)
+        self._index = np.zeros((len(INDEX), len(ids)), dtype=np.int64)
+        self._index[INDEX.dof], self._index[INDEX.qpos] = self._dofs, self._qadr
+        self._index[INDEX.actuator], self._index[INDEX.joint] = act, ids
         self._goal_mocap = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "goal")]
         obstacle = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "obstacle")
         self._obstacle_mocap = m.body_mocapid[obstacle]
@@ -607,12 +638,14 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         new.reset(np.zeros(2))  # allocate; the real reset happens below or in reset()
         bound = self._resolve_force_bound(new)  # may raise: the env is not changed before
         self._servo, self.force_bound = new, bound
-        fcfg = [self.speed_limit * (1.0 + self.speed_tolerance), self._power]
-        fcfg += list(np.broadcast_to(self.force_bound, (2,)))
-        fcfg += list(self._jnt_range[0]) + list(self._jnt_range[1])
-        fcfg += list(self._ctrl_range[0]) + list(self._ctrl_range[1])
-        fcfg += list(self._cmd_low) + list(self._cmd_half)  # the action map, apply_action()
-        self._fcfg = np.array(fcfg, dtype=np.float64)
+        cfg = np.zeros((len(CFG), 2))
+        cfg[CFG.speed_thr, 0] = self.speed_limit * (1.0 + self.speed_tolerance)
+        cfg[CFG.power, 0] = self._power
+        cfg[CFG.force_bound] = np.broadcast_to(self.force_bound, (2,))
+        cfg[CFG.joint_low], cfg[CFG.joint_high] = self._jnt_range
+        cfg[CFG.ctrl_low], cfg[CFG.ctrl_high] = self._ctrl_range
+        cfg[CFG.cmd_low], cfg[CFG.cmd_half] = self._cmd_low, self._cmd_half  # the action map
+        self._cfg = cfg
         if not getattr(self, "_needs_reset", True):
             new.reset(self._measure(), self._command)
 
@@ -628,7 +661,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                 raise ValueError(f"force_bound must be a number or a pair, got {arg!r}")
             bound = np.broadcast_to(bound.reshape(-1), (2,)).copy()
         else:
-            bound = servo.params[4].copy()  # the servo's F (inf for PID)
+            bound = servo.params[PARAM.F].copy()  # the servo's F (inf for PID)
             if not np.all(np.isfinite(bound)):
                 bound = np.asarray(self.default_servo_params("psmc")["F"], float)
                 bound = np.broadcast_to(bound, (2,)).copy()
@@ -655,7 +688,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _binding(self) -> tuple[Any, ...]:
         servo = self._servo
-        return (servo.state, servo.out, servo.params, self._fcfg, self.record_substeps, self.data,
+        return (servo.state, servo.out, servo.params, self._cfg, self.record_substeps, self.data,
                 self.model)  # fmt: skip
 
     def _bind_if_stale(self) -> None:
@@ -669,7 +702,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             servo.state is not state
             or servo.out is not out
             or servo.params is not params
-            or self._fcfg is not fcfg
+            or self._cfg is not fcfg
             or self.record_substeps is not record
             or self.data is not data
             or self.model is not model
@@ -718,50 +751,46 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if warn.dtype != np.int32 or warn.strides != (8,):  # pragma: no cover - other MuJoCo
             raise RuntimeError("unexpected layout of mjData.warning")
         arrays = {
-            kern.C_PRM: servo.params, kern.C_ST: servo.state[0], kern.C_OUT: servo.out[0],
-            kern.C_CMD: self._command, kern.C_P: self._p, kern.C_XPOS: xpos,
-            kern.C_XANCHOR: xanchor, kern.C_XAXIS: xaxis, kern.C_QPOS: qpos, kern.C_QVEL: qvel,
-            kern.C_CTRL: ctrl, kern.C_IDX: self._idx, kern.C_FCFG: self._fcfg,
-            kern.C_STATS: self._stats, kern.C_JACP: self._jacp, kern.C_REC: rec,
-            kern.C_NOISE: self._noise, kern.C_SENSOR: self._sensordata,
-            kern.C_WIDS: self._warning_ids, kern.C_GOAL: self._goal,
-            kern.C_ACTION: self._action, kern.C_ACT_IN: self._act_in, kern.C_OBS_LOW: space.low,
-            kern.C_OBS_HIGH: space.high,
-            kern.C_OBS: self._obs, kern.C_PROXY: self._proxy, kern.C_COUNTS: self._counts,
-            kern.C_MOCAP: self._obstacle_pos, kern.C_HOME: self._obstacle_home,
-            kern.C_LIMITS: self._limits,
+            "params": servo.params, "state": servo.state[0], "out": servo.out[0],
+            "cmd": self._command, "p": self._p, "xpos": xpos, "xanchor": xanchor,
+            "xaxis": xaxis, "qpos": qpos, "qvel": qvel, "ctrl": ctrl, "index": self._index,
+            "cfg": self._cfg, "stats": self._stats, "jac": self._jacp, "rec": rec,
+            "rec_cols": self._rec_cols, "noise": self._noise, "sensor": self._sensordata,
+            "warn_ids": self._warning_ids, "goal": self._goal, "action": self._action,
+            "act_in": self._act_in, "obs_low": space.low, "obs_high": space.high,
+            "obs": self._obs, "proxy": self._proxy, "counts": self._counts,
+            "mocap": self._obstacle_pos, "home": self._obstacle_home, "limits": self._limits,
         }  # fmt: skip
         if self._held.get(-1) is not c:  # a new row (a vector env's): every address anew
             self._held = {-1: c}
         held = self._held
-        for col, array in arrays.items():
-            if held.get(col) is not array:  # only new arrays: .ctypes costs ~1 us each
+        for name, array in arrays.items():
+            if held.get(name) is not array:  # only new arrays: .ctypes costs ~1 us each
                 if not (array.flags.c_contiguous and array.dtype in (np.float64, np.int64)):
                     raise RuntimeError("internal: arrays passed by address must be C-contiguous")
-                c[col] = array.ctypes.data
-                held[col] = array
-        c[kern.C_WARN] = warn.ctypes.data
-        c[kern.C_FN1], c[kern.C_FN2] = _mjcall.STEP1, _mjcall.STEP2
-        c[kern.C_M], c[kern.C_D] = m._address, d._address
-        c[kern.C_NSUB], c[kern.C_LAW], c[kern.C_AXIS] = self.n_substeps, servo.law, servo.axis_norm
-        c[kern.C_JOINT], c[kern.C_RECORD] = self.joint_space, self.record_substeps
-        c[kern.C_SENSOR_ADR] = self._sensor_adr
-        c[kern.C_FLAGS] = self._flags_address() if self._skip_parked else 0
-        c[kern.C_CBIT], c[kern.C_COWN] = self._contact_bit, self._contact_own
-        c[kern.C_CONS] = c[kern.C_FLAGS] != 0 and self._skip_constraints
-        c[kern.C_XBIT], c[kern.C_XOWN] = self._constraint_bit, self._constraint_own
-        c[kern.C_NOISY], c[kern.C_WARN0] = self._sensor_noise > 0.0, self._warnings0
-        shapes = {
-            kern.C_N: 2, kern.C_NSITE: m.nsite, kern.C_NJNT: m.njnt, kern.C_NQ: m.nq,
-            kern.C_NV: m.nv, kern.C_NU: m.nu, kern.C_NIDX: len(self._idx),
-            kern.C_NFCFG: len(self._fcfg), kern.C_NREC: rec.shape[0], kern.C_NCOL: rec.shape[1],
-            kern.C_NSENS: m.nsensordata, kern.C_NWARN: len(warn),
-            kern.C_NWIDS: len(self._warning_ids), kern.C_NOBS: len(self._obs),
+                c[getattr(CTX, name)] = array.ctypes.data
+                held[name] = array
+        flags = self._flags_address() if self._skip_parked else 0
+        values = {
+            "warn": warn.ctypes.data, "fn_step1": _mjcall.STEP1, "fn_step2": _mjcall.STEP2,
+            "model": m._address, "data": d._address, "n_sub": self.n_substeps,
+            "law": servo.law, "axis": servo.axis_norm, "joint_space": self.joint_space,
+            "record": self.record_substeps, "site": self._site_id,
+            "sensor_adr": self._sensor_adr, "flags": flags,
+            "contact_bit": self._contact_bit, "contact_own": self._contact_own,
+            "cons": flags != 0 and self._skip_constraints,
+            "constraint_bit": self._constraint_bit, "constraint_own": self._constraint_own,
+            "noisy": self._sensor_noise > 0.0, "warnings0": self._warnings0,
+            # the arrays' sizes
+            "n": 2, "nj": len(JOINTS), "n_site": m.nsite, "n_jnt": m.njnt, "n_q": m.nq,
+            "n_v": m.nv, "n_u": m.nu, "cfg_width": self._cfg.shape[1], "n_rec": rec.shape[0],
+            "n_col": rec.shape[1], "n_sens": m.nsensordata, "n_warn": len(warn),
+            "n_warn_ids": len(self._warning_ids), "n_obs": len(self._obs),
         }  # fmt: skip
-        for col, value in shapes.items():
-            c[col] = value
+        for name, value in values.items():
+            c[getattr(CTX, name)] = value
         self._bound = self._binding()
-        self._obs_ee = self._obs[0:2]
+        self._obs_ee = self._obs[OBS_SLICES["ee_pos"]]
 
     def _flags_address(self) -> int:
         """Where the compiled step writes the collision flag (see ``_mjcall``), or 0."""
@@ -816,22 +845,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         return sum(int(number[w]) for w in ids)
 
     def _get_obs(self) -> np.ndarray:
-        xpos, xanchor, xaxis, qpos, qvel, _ = self._views
-        space = self.observation_space
-        kern.observe(
-            xpos,
-            xanchor,
-            xaxis,
-            qpos,
-            qvel,
-            self._idx,
-            self._goal,
-            self._action,
-            space.low,
-            space.high,
-            self._jacp,
-            self._obs,
-        )
+        self._bind_if_stale()  # the compiled observation reads the row's arrays
+        kern.observe_row(self._ctx)
         return self._obs.copy()
 
     def place_obstacle(self, pos: np.ndarray | None, yaw: float = 0.0) -> None:
@@ -989,7 +1004,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         xy = np.asarray(goal, dtype=np.float64)
         if xy.shape != (2,) or not np.all(np.isfinite(xy)):
             raise ValueError(f"{name} must be a finite (x, y), got {goal!r}")
-        low, high = self.observation_space.low[4:6], self.observation_space.high[4:6]
+        goal = OBS_SLICES["goal"]
+        low, high = self.observation_space.low[goal], self.observation_space.high[goal]
         if np.any(xy < low) or np.any(xy > high):
             raise ValueError(
                 f"{name} {xy.tolist()} is outside the goal region x in [{low[0]}, {high[0]}], "
@@ -1045,7 +1061,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._servo.reset(p0)
         self._warnings0 = self._warning_count()
         self._bind_if_stale()
-        self._ctx[kern.C_WARN0] = self._warnings0
+        self._ctx[CTX.warnings0] = self._warnings0
         self._needs_reset = False
         if self.render_mode == "human":
             self.render()
@@ -1121,14 +1137,15 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                     stacklevel=2,
                 )
         obs = self._obs
-        (speed_max, force_max, ratio_max, _, _, _, _, contact_max, unstable, n_done, _, rate, _, _,
-         dist) = self._stats.tolist()  # fmt: skip
+        speed_max, force_max, ratio_max, contact_max, unstable, n_done, rate, dist = _STEP_STATS(
+            self._stats.tolist()
+        )
         n_speed, n_force, n_limit, n_contact, n_invalid = self._counts.tolist()  # ints
         unstable, invalid = bool(unstable), bool(n_invalid)
         reward_dist = -self.dist_weight * dist
         reward_rate = -self.action_rate_weight * rate  # rate: |Δaction|², 0 if invalid
         reward = reward_dist + reward_rate
-        violations = {  # kern.VIOLATIONS spelt out: a comprehension over it costs 0.7 us
+        violations = {  # VIOLATIONS spelt out (its order is checked at import)
             "speed": n_speed,
             "force": n_force,
             "joint_limit": n_limit,
@@ -1171,46 +1188,21 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     def _run_substeps_python(self) -> None:
         """The same loop as ``_kernels.run_row``, with MuJoCo called from Python.
 
-        Used where MuJoCo's C library cannot be located, and by the tests, which check that
-        both give bit-identical trajectories.
+        The same kernels on the same context row, with ``mj_step2`` and ``mj_step1`` called
+        through the bindings (so that MuJoCo's errors raise). Used where MuJoCo's C library
+        cannot be located or its arena could run out, and by the tests, which check that both
+        give bit-identical trajectories.
         """
-        m, d, servo, c = self.model, self.data, self._servo, self._ctx
-        prm, st, out = servo.params, servo.state[0], servo.out[0]
-        xpos, xanchor, xaxis, qpos, qvel, ctrl = self._views
-        record, noisy = bool(c[kern.C_RECORD]), bool(c[kern.C_NOISY])
-        rec = self._rec if record else self._no_rec
-        stats = self._stats
-        # The compiled step's switches of the model's flags (C_CONS only where C_FLAGS is set).
-        cbit, cown, xbit, xown = (np.int32(c[k]) for k in (kern.C_CBIT, kern.C_COWN,
-                                                           kern.C_XBIT, kern.C_XOWN))  # fmt: skip
-        if c[kern.C_FLAGS]:
-            address = int(c[kern.C_FLAGS])
-            flags = np.ctypeslib.as_array((ctypes.c_int32 * 1).from_address(address))
-            kern.switch_collisions(flags, cbit, cown, self._obstacle_pos, self._obstacle_home)
-        stats[:] = 0.0
-        kern.apply_action(self._act_in, self._action, self._command, self._fcfg, stats, 2)
+        m, d, c = self.model, self.data, self._ctx
+        kern.begin_row(c)
         for i in range(self.n_substeps):
-            row = i if record else -1
-            kern.substep(
-                servo.law, servo.axis_norm, self.joint_space, prm, st, out, self._command,
-                self._p, xpos, xanchor, xaxis, qpos, qvel, ctrl, self._idx, self._fcfg, stats,
-                self._jacp, rec, row, self._noise, i if noisy else -1,
-            )  # fmt: skip
+            kern.tick_row(c, i)
             mujoco.mj_step2(m, d)
-            kern.after_step2(self._sensordata, self._sensor_adr, stats, rec, row)
-            if c[kern.C_CONS]:
-                kern.switch_constraints(flags, cbit, xbit, xown, qpos, self._idx, self._limits)
+            kern.after_step2_row(c, i)
             mujoco.mj_step1(m, d)
-            stats[kern.N_DONE] = i + 1
-            if kern.diverged(self._warning_number, self._warning_ids, c[kern.C_WARN0]):
-                stats[kern.UNSTABLE] = 1.0
+            if kern.ticked_row(c, i):
                 break
-        if c[kern.C_CONS]:
-            kern.set_flag(flags, xbit, xown)
-        space = self.observation_space
-        kern.finish(st, prm, self._proxy, xpos, xanchor, xaxis, qpos, qvel, self._idx, self._goal,
-                    self._action, space.low, space.high, self._jacp, self._obs, stats,
-                    self._counts)  # fmt: skip
+        kern.end_row(c)
 
     # ---------------------------------------------------------------------------- render
     def render(self) -> np.ndarray | None:

@@ -46,6 +46,7 @@ from numba.extending import intrinsic
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs.arm import PythonLoopWarning, VBPSMCArmEnv, _as_action
+from vbpsmc_gym.layouts import CTX, OBS, STATS, VIOLATIONS
 
 
 @intrinsic
@@ -111,7 +112,7 @@ FLOAT_INFO = ("ee_speed_max", "force_max", "force_ratio_max", "contact_force_max
               "reward_dist", "reward_action_rate", "cost")  # fmt: skip
 #: The bool entries, in the rows of its ``flags`` block.
 FLAG_INFO = ("invalid_action", "sim_unstable", "is_success")
-_INVALID_ROW = tuple(kern.VIOLATIONS).index("invalid_action")
+_INVALID_ROW = tuple(VIOLATIONS).index("invalid_action")
 _CONTACT_ROW = FLOAT_INFO.index("contact_force_max")
 
 
@@ -146,21 +147,21 @@ def _finish(  # pragma: no cover - compiled
             vec[r, e, 0] = vec[r, e, 1] = 0.0
         if not stepping[e]:
             continue
-        dist = stats[e, kern.DIST]
+        dist = stats[e, STATS.dist]
         reward_dist = -dist_weight * dist
-        reward_rate = -rate_weight * stats[e, kern.RATE]  # |Δaction|², 0 if invalid
+        reward_rate = -rate_weight * stats[e, STATS.rate]  # |Δaction|², 0 if invalid
         rewards[e] = reward_dist + reward_rate
-        terminated[e] = stats[e, kern.UNSTABLE] > 0
+        terminated[e] = stats[e, STATS.unstable] > 0
         elapsed[e] += 1
         truncated[e] = elapsed[e] >= max_steps
         violated = False
         for j in range(counts.shape[1]):
             ints[j, e] = counts[e, j]
             violated = violated or counts[e, j] > 0
-        fl[0, e] = stats[e, kern.SPEED_MAX]  # the rows in FLOAT_INFO's order
-        fl[1, e] = stats[e, kern.FORCE_MAX]
-        fl[2, e] = stats[e, kern.FORCE_RATIO_MAX]
-        fl[3, e] = stats[e, kern.CONTACT_MAX]
+        fl[0, e] = stats[e, STATS.speed_max]  # the rows in FLOAT_INFO's order
+        fl[1, e] = stats[e, STATS.force_max]
+        fl[2, e] = stats[e, STATS.force_ratio_max]
+        fl[3, e] = stats[e, STATS.contact_max]
         fl[4, e] = dist
         fl[5, e] = reward_dist
         fl[6, e] = reward_rate
@@ -169,7 +170,7 @@ def _finish(  # pragma: no cover - compiled
         flags[1, e] = terminated[e]
         flags[2, e] = dist < goal_tol
         for j in range(2):
-            vec[0, e, j] = obs[e, j]  # obs[0:2] is the end-effector position
+            vec[0, e, j] = obs[e, OBS.ee_pos + j]
             for r in range(3):
                 vec[1 + r, e, j] = pairs[r, e, j]
 
@@ -315,14 +316,14 @@ class VBPSMCArmVectorEnv(VectorEnv):
         # vector env reads and writes them without gathering (the single env updates them in
         # place), and one compiled call steps every arm from its row of the table.
         n = self.num_envs
-        self._stats = np.zeros((n, kern.N_STATS))
-        self._counts = np.zeros((n, kern.N_COUNTS), dtype=np.int64)
+        self._stats = np.zeros((n, len(STATS)))
+        self._counts = np.zeros((n, len(VIOLATIONS)), dtype=np.int64)
         self._obs = np.zeros((n, e0._obs.shape[0]))
         self._pairs = np.zeros((3, n, 2))  # every arm's command, proxy and goal
         self._cmd, self._proxy, self._goal = self._pairs
         self._act = np.zeros((n, 2))
         self._act_in = np.zeros((n, 2))
-        self._table = np.zeros((n, kern.N_CTX), dtype=np.int64)
+        self._table = np.zeros((n, len(CTX)), dtype=np.int64)
         for i, env in enumerate(self.envs):
             env._stats, env._obs, env._command = self._stats[i], self._obs[i], self._cmd[i]
             env._counts = self._counts[i]
@@ -440,7 +441,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         n = self.num_envs
         rewards, terminated, truncated = np.empty(n), np.empty(n, np.bool_), np.empty(n, np.bool_)
         fl = np.empty((len(FLOAT_INFO), n))
-        ints = np.empty((kern.N_COUNTS, n), np.int64)
+        ints = np.empty((len(VIOLATIONS), n), np.int64)
         flags = np.empty((len(FLAG_INFO), n), np.bool_)
         vec = np.empty((4, n, 2))
         step_batch(
@@ -505,7 +506,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
             "proxy": vec[2],
             "goal": vec[3],
             **dict(zip(FLOAT_INFO, r.fl, strict=True)),
-            "violations": with_masks(dict(zip(kern.VIOLATIONS, r.ints, strict=True))),
+            "violations": with_masks(dict(zip(VIOLATIONS, r.ints, strict=True))),
             **dict(zip(FLAG_INFO, r.flags, strict=True)),
         }
         if r.faults:
@@ -543,7 +544,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         dt, k = e0.model.opt.timestep, e0.n_substeps
         fields = kern.record_fields(2)
         if np.count_nonzero(diverged):
-            ticks = self._stats[:, kern.N_DONE].astype(np.int64)
+            ticks = self._stats[:, STATS.n_done].astype(np.int64)
             ran = np.unique(ticks[mask])
             if len(ran) > 1:  # rows of different lengths: one object array per key
                 sub: dict[str, Any] = {key: np.full(self.num_envs, None, dtype=object)
