@@ -448,17 +448,43 @@ def test_contact_reset_info_distance_is_to_the_new_goal() -> None:
         assert info["distance"] == pytest.approx(expected, abs=1e-12), f"seed {seed}"
 
 
-def test_contact_every_accepted_min_distance_can_be_met() -> None:
-    # The constructor accepts min_distance up to some bound; a reset must then find a goal at
-    # least that far (or the constructor must refuse it). The goal region is 0.5 x 0.25 m
-    # around the start, so no goal lies more than about 0.28 m from it.
-    for min_distance in (0.3, 0.4):
+def largest_accepted_min_distance(env: gym.Env) -> float:
+    """The largest ``min_distance`` the constructor accepts (bisected, to 1e-12 m)."""
+
+    def accepted(d: float) -> bool:
         try:
-            env = ContactObstacle(make(record=False), min_distance=min_distance)
+            ContactObstacle(env, min_distance=d)
         except ValueError:
-            continue  # refusing an unattainable distance is fine
-        env.reset(seed=0)
-        assert np.linalg.norm(env.unwrapped.goal - ee(env)) >= min_distance
+            return False
+        return True
+
+    lo, hi = 0.2, 1.0  # the default is accepted; no goal lies 1 m from any start
+    assert accepted(lo) and not accepted(hi)
+    while hi - lo > 1e-12:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if accepted(mid) else (lo, mid)
+    return lo
+
+
+def test_contact_every_accepted_min_distance_can_be_met() -> None:
+    # Whatever bound the constructor puts on min_distance, a reset must then find a goal at
+    # least that far with the wall in between, from every start an episode can have: at its
+    # bound (the hardest distance it accepts), from drawn starts and from the corners of the
+    # reset noise. (The goal region is 0.5 x 0.25 m around the start: no goal lies more than
+    # about 0.28 m from it, so a larger bound would fail here.)
+    inner = make(record=False)
+    largest = largest_accepted_min_distance(inner)
+    env = ContactObstacle(inner, min_distance=largest)
+    base = env.unwrapped
+    home = base.model.key("home").qpos[base._qadr]
+    corners = [home + base.reset_noise_scale * np.array(s) for s in ((-1, -1), (-1, 1),
+                                                                     (1, -1), (1, 1))]  # fmt: skip
+    starts = [None] * 4 + [{"qpos": q} for q in corners]
+    for seed, options in enumerate(starts):
+        env.reset(seed=seed, options=options)
+        assert np.linalg.norm(base.goal - ee(env)) >= largest, (seed, options)
+        assert base.obstacle_placed and base.data.ncon == 0, (seed, options)
+        assert crosses_wall(env, ee(env), base.goal), (seed, options)
 
 
 def test_contact_reset_keeps_a_given_goal() -> None:
