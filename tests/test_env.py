@@ -1087,14 +1087,38 @@ def test_importing_the_package_picks_egl_only_without_a_display(
 
 # ------------------------------------------------------------------------------------- PPO
 @pytest.mark.slow
-def test_ppo_learns_without_error() -> None:
+def test_ppo_learns_the_value_of_the_envs_returns() -> None:
+    """PPO trains on the env, and what it learns is the env's: 2048 steps are far too few to
+    reach goals, but they are enough for the critic to fit the returns of the rollouts
+    (rewards of -0.1 to -0.3 m per step), which the untrained network misses by ~12 (its
+    values start near 0). The updates change every weight, and the policy's action."""
+    import copy
+
+    import torch
     from stable_baselines3 import PPO
 
     env = gym.make(ENV_ID)
     model = PPO("MlpPolicy", env, n_steps=256, batch_size=64, device="cpu", seed=0, verbose=0)
-    model.learn(total_timesteps=2048)
-    assert model.num_timesteps >= 2048
+    initial = copy.deepcopy(model.policy)
     obs, _ = env.reset(seed=0)
+    action0, _ = model.predict(obs, deterministic=True)
+    model.learn(total_timesteps=2048)
+    buffer = model.rollout_buffer  # the last rollout, with its GAE returns
+    observations = torch.as_tensor(buffer.observations.reshape(-1, *env.observation_space.shape))
+    returns = torch.as_tensor(buffer.returns.reshape(-1))
+
+    def value_error(policy: torch.nn.Module) -> float:
+        """The critic's mean squared error on the rollout's returns."""
+        with torch.no_grad():
+            values = policy.predict_values(observations).flatten()
+        return float(torch.mean((values - returns) ** 2))
+
+    error = {"initial": value_error(initial), "trained": value_error(model.policy)}
+    assert error["trained"] < 0.25 * error["initial"], error  # measured 5.4 against 146
+    before, after = initial.state_dict(), model.policy.state_dict()
+    assert all(torch.isfinite(w).all() for w in after.values())
+    assert [k for k in before if torch.equal(before[k], after[k])] == []
     action, _ = model.predict(obs, deterministic=True)
     assert env.action_space.contains(action.astype(np.float32))
+    assert not np.array_equal(action, action0)
     env.close()
