@@ -671,12 +671,35 @@ def test_bad_gain_raises_naming_field(law: str, field: str, value: float) -> Non
             VBPSMCConfig(**{field: value})
 
 
-def test_inf_bounds_accepted() -> None:
-    """``F = inf`` and ``V = inf`` mean no bound and are accepted."""
-    PSMC(F=INF).reset(np.zeros(2))
-    VBPSMC(F=INF, V=INF).reset(np.zeros(2))
-    PSMCConfig(F=INF)
-    VBPSMCConfig(V=INF)
+@pytest.mark.parametrize("norm", ["l2", "axis"])
+def test_inf_bounds_mean_no_bound(norm: str) -> None:
+    """``F = inf`` and ``V = inf`` are accepted and mean no bound.
+
+    On a sequence that saturates the paper's finite bounds (a 0.3 m command step, the arm
+    lagging), a law with an infinite bound is the unbounded law: the literal reference without
+    that saturation (``X sat(x/X) = x``), with ``f = f*`` (and ``u = u*``) bit for bit and a
+    force beyond the finite ``F``.
+    """
+    assert PSMCConfig(F=INF).F == INF and VBPSMCConfig(V=INF).V == INF
+    rng = np.random.default_rng(0)
+    ticks = 300
+    pds = np.zeros((ticks + 1, 2))
+    pds[1:] = (0.3, -0.1)
+    ps = np.cumsum(1e-4 * rng.standard_normal((ticks + 1, 2)), axis=0)
+    finite = run_pkg(VBPSMC(norm=norm), pds, ps)  # F = 80 N, V = 0.4 m/s
+    for k in ("f", "u"):
+        assert not np.allclose(finite[k], finite[k + "_star"])  # both bounds saturate here
+    F = PAPER_GAINS["F"]
+    cases = [("psmc", {"F": INF}), ("vbpsmc", {"F": INF, "V": INF}), ("vbpsmc", {"F": INF}),
+             ("vbpsmc", {"V": INF})]  # fmt: skip
+    for law, bounds in cases:
+        pkg = run_pkg(LAWS[law](norm=norm, **bounds), pds, ps)
+        assert_matches(pkg, run_ref(Ref(law, norm, **bounds), pds, ps), law)
+        if bounds.get("F") == INF:
+            np.testing.assert_array_equal(pkg["f"], pkg["f_star"], err_msg=f"{law} {bounds}")
+            assert np.max(np.abs(pkg["f"])) > 10 * F, (law, bounds)
+        if bounds.get("V") == INF:
+            np.testing.assert_array_equal(pkg["u"], pkg["u_star"], err_msg=f"{law} {bounds}")
 
 
 @pytest.mark.parametrize("law", list(LAWS))
