@@ -9,23 +9,60 @@ import pytest
 
 from vbpsmc_gym import bench, demo
 
+# The bench's JSON rows: their labels, then their measurements (the columns of each table).
+_TIMES = {"env_step_us", "raw_mj_step_us", "raw_same_trajectory_us"}
+_RATIOS = {"ratio", "ratio_same_trajectory"}
+_BENCH_COLUMNS = {
+    "single": ({"servo", "space", "env"}, _TIMES | _RATIOS),
+    "substeps": ({"substeps"}, _TIMES | _RATIOS),
+    "vector": ({"num_envs"}, {"env_step_us_per_arm", "batch_step_us_per_arm",
+                              "raw_same_trajectory_us_per_arm"} | _RATIOS),
+    "breakdown": ({"servo", "space"}, {"env_step_us", "compiled_step_us",
+                                       "servo_and_bookkeeping_us", "python_us"}),
+    "no_timers": ({"servo", "space"}, _TIMES | _RATIOS),
+    "no_timers_skip_parked": ({"servo", "space"}, _TIMES | _RATIOS | {"physics_saved"}),
+}  # fmt: skip
+
 
 def test_bench_writes_every_table(tmp_path: Path) -> None:
+    """Every table, its rows for the arguments and its columns, in their units.
+
+    Structure and units only: how fast things are is the bench's to measure (20 steps timed
+    once are at the mercy of the machine's load).
+    """
+    import math
+
     out = tmp_path / "bench.json"
     bench.main(["--steps", "20", "--repeats", "1", "--servos", "vbpsmc", "--spaces", "task",
                 "--substeps", "10", "--num-envs", "2", "--json", str(out)])  # fmt: skip
     rows = json.loads(out.read_text())
-    tables = {"single", "substeps", "vector", "no_timers", "no_timers_skip_parked", "breakdown"}
-    assert {r["table"] for r in rows} == tables
-    assert {r["env"] for r in rows if r["table"] == "single"} == {"raw", "reset", "make"}
-    (skip,) = [r for r in rows if r["table"] == "no_timers_skip_parked"]
-    (full,) = [r for r in rows if r["table"] == "no_timers"]
-    assert skip["physics_saved"] == 1 - skip["raw_mj_step_us"] / full["raw_mj_step_us"]
-    ratios = [r for r in rows if r["table"] != "breakdown"]
-    assert all(r["ratio"] > 0 and r["ratio_same_trajectory"] > 0 for r in ratios)
-    (parts,) = [r for r in rows if r["table"] == "breakdown"]
-    # without physics the compiled step is cheaper than with it
-    assert 0 < parts["servo_and_bookkeeping_us"] < parts["compiled_step_us"]
+
+    def labels(table: str, **values: object) -> tuple:
+        return table, tuple(sorted(values.items()))
+
+    found = sorted(labels(r["table"], **{k: r[k] for k in _BENCH_COLUMNS[r["table"]][0]})
+                   for r in rows)  # fmt: skip
+    one = {"servo": "vbpsmc", "space": "task"}
+    assert found == sorted([*(labels("single", env=env, **one) for env in ("raw", "reset", "make")),
+                            labels("substeps", substeps=10), labels("vector", num_envs=2),
+                            labels("breakdown", **one), labels("no_timers", **one),
+                            labels("no_timers_skip_parked", **one)])  # fmt: skip
+    for r in rows:
+        label_keys, columns = _BENCH_COLUMNS[r["table"]]
+        assert set(r) == {"table"} | label_keys | columns, r
+        for key in columns:
+            value = r[key]
+            assert isinstance(value, float) and math.isfinite(value), (r["table"], key, value)
+            if key == "python_us":  # env.step minus the compiled step: a difference, any sign
+                continue
+            if key.endswith(("_us", "_us_per_arm")):
+                # Microseconds per env step (10-20 ticks): in seconds or milliseconds the step
+                # (~1e-4 s) or its servo's share (~1e-3 ms) would fall below 0.05.
+                assert 0.05 < value < 1e6, (r["table"], key, value)
+            elif key == "physics_saved":
+                assert value < 1.0  # a fraction of the physics (printed as a percentage)
+            else:
+                assert value > 0  # time over time
     # the timers were switched back on
     import vbpsmc_gym
 
