@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 
 import gymnasium as gym
@@ -485,19 +486,79 @@ def test_skipping_parked_collisions_needs_a_model_where_only_the_obstacle_collid
         gym.make("VBPSMCArm-v0", model_file=str(pair), skip_parked_collisions=True)
 
 
-@pytest.mark.skipif(
-    not (3, 10) <= sys.version_info[:2] < (3, 12),
-    reason="the port is of CPython 3.10/3.11's math.hypot (3.12 squares with fma)",
-)
-def test_compiled_hypot_is_pythons_bit_for_bit() -> None:
-    """The distance of every env (``_kernels.hypot``) is CPython's ``math.hypot``, to the bit.
+def cpython_311_hypot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``math.hypot(x, y)`` of CPython 3.10 and 3.11, elementwise (for every Python's tests).
 
-    Inputs from the env's range (centimetres to a metre, one coordinate much smaller than the
-    other), random bit patterns (every exponent, NaNs, infinities), subnormals (CPython's
-    division branch), huge values and the special values pairwise.
+    ``vector_norm`` of their ``Modules/mathmodule.c`` for two coordinates, statement for
+    statement: scaling by a power of two, Veltkamp-Dekker squaring with three compensation
+    terms, one differential correction of the square root; below the smallest normal it divides
+    by the largest coordinate instead. (3.12 squares with ``fma`` and rescales subnormals by
+    ``DBL_MIN``.) Each numpy operation is one IEEE operation on doubles, as each of the C's.
     """
-    import math
+    T27 = 134217729.0  # 2**27 + 1
+    vec = (np.abs(x), np.abs(y))
+    found_nan = np.isnan(vec[0]) | np.isnan(vec[1])
+    largest = np.fmax(vec[0], vec[1])  # C: the largest of the non-NaN ones
+    max_e = np.frexp(largest)[1]
+    with np.errstate(all="ignore"):  # each branch is computed everywhere, and kept where taken
+        # max_e >= -1023
+        csum, frac1, frac2, frac3 = np.ones_like(largest), 0.0, 0.0, 0.0
+        scale = np.ldexp(1.0, -max_e)
+        for v in vec:
+            v = v * scale
+            t = v * T27
+            hi = t - (t - v)
+            lo = v - hi
+            v = hi * hi
+            old, csum = csum, csum + v
+            frac1 = frac1 + ((old - csum) + v)
+            v = 2.0 * hi * lo
+            old, csum = csum, csum + v
+            frac2 = frac2 + ((old - csum) + v)
+            frac3 = frac3 + lo * lo
+        h = np.sqrt(csum - 1.0 + (frac1 + frac2 + frac3))
+        t = h * T27
+        hi = t - (t - h)
+        lo = h - hi
+        v = -hi * hi
+        old, csum = csum, csum + v
+        frac1 = frac1 + ((old - csum) + v)
+        v = -2.0 * hi * lo
+        old, csum = csum, csum + v
+        frac2 = frac2 + ((old - csum) + v)
+        v = -lo * lo
+        old, csum = csum, csum + v
+        frac3 = frac3 + ((old - csum) + v)
+        v = csum - 1.0 + (frac1 + frac2 + frac3)
+        normal = (h + v / (2.0 * h)) / scale
+        # max_e < -1023: ldexp(1.0, -max_e) would overflow
+        csum, frac1 = np.ones_like(largest), 0.0
+        for v in vec:
+            v = v / largest
+            v = v * v
+            old, csum = csum, csum + v
+            frac1 = frac1 + ((old - csum) + v)
+        tiny = largest * np.sqrt(csum - 1.0 + frac1)
+    out = np.where(max_e < -1023, tiny, normal)
+    out = np.where(largest == 0.0, largest, out)
+    out = np.where(found_nan, np.nan, out)
+    return np.where(np.isinf(largest), largest, out)  # inf before NaN, as in C
 
+
+#: Whether this Python's ``math.hypot`` is the one the env's distance ports (3.10, 3.11).
+PORTED_HYPOT = (3, 10) <= sys.version_info[:2] < (3, 12)
+
+
+def test_compiled_hypot_is_cpython_311s_bit_for_bit() -> None:
+    """The distance of every env (``_kernels.hypot``) is CPython 3.10/3.11's ``math.hypot``.
+
+    To the bit, on every Python: against :func:`cpython_311_hypot`, which on 3.10 and 3.11 is
+    checked against ``math.hypot`` itself, and which later Pythons' ``math.hypot`` may differ
+    from by one ulp (no more: both are faithfully rounded). Inputs from the env's range
+    (centimetres to a metre, one coordinate much smaller than the other), random bit patterns
+    (every exponent, NaNs, infinities), subnormals (CPython's division branch), huge values and
+    the special values pairwise.
+    """
     from vbpsmc_gym.envs import _kernels as kern
 
     rng = np.random.default_rng(3)
@@ -513,8 +574,18 @@ def test_compiled_hypot_is_pythons_bit_for_bit() -> None:
         "huge": tuple(rng.uniform(-1, 1, (2, n)) * 2.0 ** rng.integers(1000, 1024, (2, n))),
         "special": (sx.ravel(), sy.ravel()),
     }
+
+    def mismatch(got: np.ndarray, want: np.ndarray, ulps: int = 0) -> np.ndarray:
+        """Where ``got`` is more than ``ulps`` from ``want`` (NaN equals NaN)."""
+        # Both are >= 0 or NaN: their bit patterns count the doubles between them.
+        apart = np.abs(got.view(np.int64) - want.view(np.int64))
+        return (apart > ulps) & ~(np.isnan(got) & np.isnan(want))
+
     for name, (xs, ys) in families.items():
-        got = np.array([kern.hypot(x, y) for x, y in zip(xs.tolist(), ys.tolist(), strict=True)])
-        want = np.array(list(map(math.hypot, xs.tolist(), ys.tolist())))
-        same = (got.view(np.int64) == want.view(np.int64)) | (np.isnan(got) & np.isnan(want))
-        assert same.all(), (name, xs[~same][:3], ys[~same][:3], got[~same][:3], want[~same][:3])
+        pairs = list(zip(xs.tolist(), ys.tolist(), strict=True))
+        got = np.array([kern.hypot(x, y) for x, y in pairs])
+        here = np.array([math.hypot(x, y) for x, y in pairs])
+        for label, want, ulps in (("the port", cpython_311_hypot(xs, ys), 0),
+                                  ("math.hypot", here, 0 if PORTED_HYPOT else 1)):  # fmt: skip
+            bad = mismatch(got, want, ulps)
+            assert not bad.any(), (name, label, xs[bad][:3], ys[bad][:3], got[bad][:3])
