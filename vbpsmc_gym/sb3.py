@@ -8,7 +8,12 @@ N arms stepped by one compiled call:
     >>> from stable_baselines3 import PPO
     >>> from vbpsmc_gym.sb3 import make_sb3_vec_env
     >>> venv = make_sb3_vec_env(8, servo="vbpsmc")
-    >>> model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64, device="cpu").learn(256)
+    >>> model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64, device="cpu", seed=0)
+    >>> model = model.learn(256)  # two rollouts of 16 steps of the 8 arms
+    >>> model.get_env() is venv, model.n_envs, model.num_timesteps
+    (True, 8, 256)
+    >>> model.logger.name_to_value["train/n_updates"]  # trained: 10 epochs on each rollout
+    20
 """
 
 from __future__ import annotations

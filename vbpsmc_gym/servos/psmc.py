@@ -59,9 +59,16 @@ class PSMC(Servo):
         >>> import numpy as np
         >>> psmc = PSMC()
         >>> psmc.reset(np.zeros(2))
-        >>> f = psmc.step(np.array([0.5, 0.0]), np.zeros(2))  # large error: force saturates
-        >>> round(float(np.linalg.norm(f)), 9)  # ||f|| <= F, to the last bit
+        >>> f = psmc.step(np.array([0.6, 0.6]), np.zeros(2))  # large error: force saturates
+        >>> bool(np.linalg.norm(psmc.f_star) > 80.0)  # the unbounded force f*(k), eq. (29a)
+        True
+        >>> bool(np.linalg.norm(f) <= 80.0), bool(np.sqrt(f @ f) <= 80.0)  # ||f|| <= F, exactly
+        (True, True)
+        >>> round(float(np.linalg.norm(f)), 9)  # and ||f|| = F but for rounding
         80.0
+
+        (For this error ``f* · F/||f*||`` has a norm one ulp above ``F``: the saturation
+        shrinks it, see :func:`~vbpsmc_gym.servos.sat.scaled_sat`.)
     """
 
     Config = PSMCConfig
