@@ -46,7 +46,7 @@ from numba.extending import intrinsic
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs.arm import PythonLoopWarning, VBPSMCArmEnv, _as_action
-from vbpsmc_gym.layouts import CTX, OBS, STATS, VIOLATIONS
+from vbpsmc_gym.layouts import CTX, OBS, STATS, VIOLATIONS, rows
 
 
 @intrinsic
@@ -112,8 +112,15 @@ FLOAT_INFO = ("ee_speed_max", "force_max", "force_ratio_max", "contact_force_max
               "reward_dist", "reward_action_rate", "cost")  # fmt: skip
 #: The bool entries, in the rows of its ``flags`` block.
 FLAG_INFO = ("invalid_action", "sim_unstable", "is_success")
+#: The vector entries, in the rows of its ``vec`` block (each ``(n, 2)``).
+VEC_INFO = ("ee_pos", "command", "proxy", "goal")
+# The blocks' rows by name (the info's keys).
+_FL = rows("FloatInfo", FLOAT_INFO)
+_FLAG = rows("FlagInfo", FLAG_INFO)
+_VEC = rows("VecInfo", VEC_INFO)
+#: The rows of the vector env's ``_pairs``: every arm's command, proxy and goal.
+_PAIR = rows("Pairs", ("command", "proxy", "goal"))
 _INVALID_ROW = tuple(VIOLATIONS).index("invalid_action")
-_CONTACT_ROW = FLOAT_INFO.index("contact_force_max")
 
 
 @njit(cache=True)
@@ -143,7 +150,7 @@ def _finish(  # pragma: no cover - compiled
             ints[j, e] = 0
         for j in range(flags.shape[0]):
             flags[j, e] = False
-        for r in range(4):
+        for r in range(vec.shape[0]):
             vec[r, e, 0] = vec[r, e, 1] = 0.0
         if not stepping[e]:
             continue
@@ -158,21 +165,22 @@ def _finish(  # pragma: no cover - compiled
         for j in range(counts.shape[1]):
             ints[j, e] = counts[e, j]
             violated = violated or counts[e, j] > 0
-        fl[0, e] = stats[e, STATS.speed_max]  # the rows in FLOAT_INFO's order
-        fl[1, e] = stats[e, STATS.force_max]
-        fl[2, e] = stats[e, STATS.force_ratio_max]
-        fl[3, e] = stats[e, STATS.contact_max]
-        fl[4, e] = dist
-        fl[5, e] = reward_dist
-        fl[6, e] = reward_rate
-        fl[7, e] = 1.0 if violated else 0.0
-        flags[0, e] = ints[_INVALID_ROW, e] > 0  # FLAG_INFO's order
-        flags[1, e] = terminated[e]
-        flags[2, e] = dist < goal_tol
+        fl[_FL.ee_speed_max, e] = stats[e, STATS.speed_max]
+        fl[_FL.force_max, e] = stats[e, STATS.force_max]
+        fl[_FL.force_ratio_max, e] = stats[e, STATS.force_ratio_max]
+        fl[_FL.contact_force_max, e] = stats[e, STATS.contact_max]
+        fl[_FL.distance, e] = dist
+        fl[_FL.reward_dist, e] = reward_dist
+        fl[_FL.reward_action_rate, e] = reward_rate
+        fl[_FL.cost, e] = 1.0 if violated else 0.0
+        flags[_FLAG.invalid_action, e] = ints[_INVALID_ROW, e] > 0
+        flags[_FLAG.sim_unstable, e] = terminated[e]
+        flags[_FLAG.is_success, e] = dist < goal_tol
         for j in range(2):
-            vec[0, e, j] = obs[e, OBS.ee_pos + j]
-            for r in range(3):
-                vec[1 + r, e, j] = pairs[r, e, j]
+            vec[_VEC.ee_pos, e, j] = obs[e, OBS.ee_pos + j]
+            vec[_VEC.command, e, j] = pairs[_PAIR.command, e, j]
+            vec[_VEC.proxy, e, j] = pairs[_PAIR.proxy, e, j]
+            vec[_VEC.goal, e, j] = pairs[_PAIR.goal, e, j]
 
 
 # The whole compiled part of a vector step, one call: every arm's physics and servo, then the
@@ -205,7 +213,7 @@ class _Advance(NamedTuple):
     fl: np.ndarray  # the info's float entries (FLOAT_INFO rows), 0 where not stepping
     ints: np.ndarray  # the violation counts (_kernels.VIOLATIONS rows)
     flags: np.ndarray  # the info's bool entries (FLAG_INFO rows)
-    vec: np.ndarray  # end-effector position, command, proxy, goal: (4, n, 2)
+    vec: np.ndarray  # the info's vector entries (VEC_INFO rows): (4, n, 2)
     faults: dict[str, np.ndarray]  # per event: whether it was active (the wrappers' flags)
     reset_infos: dict[int, dict[str, Any]]
     t0: np.ndarray | None  # the arms' times before the step, where substeps are recorded
@@ -320,7 +328,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         self._counts = np.zeros((n, len(VIOLATIONS)), dtype=np.int64)
         self._obs = np.zeros((n, e0._obs.shape[0]))
         self._pairs = np.zeros((3, n, 2))  # every arm's command, proxy and goal
-        self._cmd, self._proxy, self._goal = self._pairs
+        self._cmd, self._proxy, self._goal = (self._pairs[r] for r in _PAIR)
         self._act = np.zeros((n, 2))
         self._act_in = np.zeros((n, 2))
         self._table = np.zeros((n, len(CTX)), dtype=np.int64)
@@ -443,7 +451,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         fl = np.empty((len(FLOAT_INFO), n))
         ints = np.empty((len(VIOLATIONS), n), np.int64)
         flags = np.empty((len(FLAG_INFO), n), np.bool_)
-        vec = np.empty((4, n, 2))
+        vec = np.empty((len(VEC_INFO), n, 2))
         step_batch(
             stepping, self._table, self._threads, self._stats, self._counts, e0.dist_weight,
             e0.action_rate_weight, self._elapsed, self.max_episode_steps, e0.goal_tolerance,
@@ -455,7 +463,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         faults: dict[str, np.ndarray] = {}
         if events[0]:
             faults = {event.name: np.zeros(self.num_envs, np.bool_) for event in events[0]}
-            contact = fl[_CONTACT_ROW].tolist()
+            contact = fl[_FL.contact_force_max].tolist()
             for i in np.flatnonzero(stepping):
                 arm = {"contact_force_max": contact[i]}  # what after_step reads of the info
                 for event in reversed(events[i]):
@@ -501,10 +509,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         # The entries are rows of the step's own blocks (see _finish).
         vec = r.vec
         infos: dict[str, Any] = {
-            "ee_pos": vec[0],
-            "command": vec[1],
-            "proxy": vec[2],
-            "goal": vec[3],
+            **dict(zip(VEC_INFO, vec, strict=True)),
             **dict(zip(FLOAT_INFO, r.fl, strict=True)),
             "violations": with_masks(dict(zip(VIOLATIONS, r.ints, strict=True))),
             **dict(zip(FLAG_INFO, r.flags, strict=True)),
