@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
 from vbpsmc_gym import layouts
+from vbpsmc_gym.faults import Event, apply_faults, register_event
 from vbpsmc_gym.servos import SERVOS, PIDConfig, Servo
 from vbpsmc_gym.servos.kernels import step_rows
 
@@ -50,3 +52,74 @@ def test_an_unknown_law_id_raises_instead_of_running_another_law() -> None:
     st, out = np.zeros((1, 4, 2)), np.zeros((1, 4, 2))
     with pytest.raises(ValueError, match="unknown servo law id"):
         step_rows(-1, False, prm, st, np.ones((1, 2)), np.zeros((1, 2)), out)
+
+
+# An event defined here and registered through the public API: it records what its
+# after_step sees and moves nothing.
+SEEN: list[dict] = []
+
+
+class _Spy(Event):
+    def after_step(self, info):
+        SEEN.append(info)
+        return bool(info["cost"])
+
+
+@pytest.fixture
+def registry(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Events registered in a test live in a copy of the registry, for that test only."""
+    from vbpsmc_gym import faults
+
+    monkeypatch.setattr(faults, "WRAPPERS", dict(faults.WRAPPERS))
+    register_event("spy_for_tests", _Spy)
+
+
+def _comparable(info: dict) -> dict:
+    return {
+        k: (sorted(v.items()) if isinstance(v, dict) else np.asarray(v)) for k, v in info.items()
+    }
+
+
+def test_a_registered_event_sees_the_same_step_info_in_the_vector_env(registry: None) -> None:
+    # after_step gets the arm's whole step info in the native vector env, as in the single env
+    # (substeps aside), and its flag reaches info["faults"] in both.
+    actions = np.random.default_rng(0).uniform(-1, 1, (30, 2)).astype(np.float32)
+    SEEN.clear()
+    single = apply_faults(gym.make("VBPSMCArm-v0"), ["spy_for_tests", "power_loss"])
+    single.reset(seed=3)
+    flags_single = [single.step(a)[4]["faults"]["spy_for_tests"] for a in actions]
+    from_single = list(SEEN)
+    SEEN.clear()
+    envs = gym.make_vec("VBPSMCArm-v0", num_envs=1, vectorization_mode="vector_entry_point",
+                        faults=["spy_for_tests", "power_loss"])  # fmt: skip
+    envs.reset(seed=3)
+    flags_vector = [bool(envs.step(a[None])[4]["faults"]["spy_for_tests"][0]) for a in actions]
+    assert len(SEEN) == len(from_single) == len(actions)
+    for a, b in zip(from_single, SEEN, strict=True):
+        assert set(a) == set(b) - {"faults"} | ({"faults"} & set(a))
+        for key, value in _comparable(a).items():
+            if key != "faults":
+                np.testing.assert_array_equal(value, _comparable(b)[key], err_msg=key)
+    assert flags_single == flags_vector and any(flags_single)
+
+
+def test_register_event_refuses_taken_names_and_non_events(registry: None) -> None:
+    with pytest.raises(ValueError, match="taken"):
+        register_event("power_loss", _Spy)
+    with pytest.raises(ValueError, match="taken"):
+        register_event("hard", _Spy)
+    with pytest.raises(TypeError, match="subclass"):
+        register_event("not_an_event", dict)
+    with pytest.raises(ValueError, match="identifier"):
+        register_event("two words", _Spy)
+
+
+def test_vector_env_refuses_an_event_that_overrides_step(registry: None) -> None:
+    class OwnStep(Event):
+        def step(self, action):
+            return self.env.step(action)
+
+    register_event("own_step_for_tests", OwnStep)
+    with pytest.raises(TypeError, match=r"own_step_for_tests.*overrides step"):
+        gym.make_vec("VBPSMCArm-v0", num_envs=1, vectorization_mode="vector_entry_point",
+                     faults=["own_step_for_tests"])  # fmt: skip

@@ -20,7 +20,8 @@ observation wrapper): :class:`ContactObstacle` re-reads the observation after mo
 | ``command_delay`` | :class:`CommandDelay` | the policy's commands arrive k policy steps late |
 
 Presets (:data:`PRESETS`): ``none``, ``easy``, ``medium``, ``hard``; :func:`apply_faults`
-wraps an env with a preset or a list of event names.
+wraps an env with a preset or a list of event names. :func:`register_event` adds an event
+of one's own.
 
 Every wrapper's ``step`` is ``before_step`` (the event's change to the action or to the env's
 fault hooks), the env's step, then ``after_step`` (undo, and whether the event was active).
@@ -68,6 +69,18 @@ class Event(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordCon
     """Base of the event wrappers: ``step`` = ``before_step``, the env's step, ``after_step``."""
 
     name = ""
+
+    def __init__(self, env: gym.Env[ObsType, ActType]) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.Wrapper.__init__(self, env)
+        self.base = _base(env)  # TypeError unless it wraps the arm
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[ObsType, dict[str, Any]]:
+        """Reset the env; the event is inactive at the start (``info["faults"][name]``)."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        return obs, _mark(info, self.name, False)
 
     def before_step(self, action: ActType) -> ActType:
         """This step's action, and the event's changes to the env (none by default)."""
@@ -431,6 +444,45 @@ PRESETS: dict[str, list[FaultSpec]] = {
         ("command_delay", {"steps": 2}),
     ],
 }
+
+
+def register_event(name: str, cls: type[Event]) -> type[Event]:
+    """Register an event wrapper by ``name``, for :func:`apply_faults` and ``faults=``.
+
+    Its hooks then run in the single env (``apply_faults``) and in the native vector env
+    (``VBPSMCArmVectorEnv(faults=...)``) alike; ``info["faults"][name]`` reports it. The
+    vector env runs only an event's ``before_step`` and ``after_step``, so an event that
+    overrides ``step`` is refused there.
+
+    Returns:
+        ``cls``, whose ``name`` is set to ``name``.
+
+    Raises:
+        TypeError: If ``cls`` is not a subclass of :class:`Event`.
+        ValueError: For a name that is taken (an event or a preset) or not an identifier.
+
+    Example:
+        >>> import gymnasium as gym, vbpsmc_gym
+        >>> from vbpsmc_gym.faults import Event, apply_faults, register_event
+        >>> class Nothing(Event):
+        ...     pass
+        >>> _ = register_event("nothing_doc", Nothing)
+        >>> env = apply_faults(gym.make("VBPSMCArm-v0"), ["nothing_doc"])
+        >>> obs, info = env.reset(seed=0)
+        >>> info["faults"]
+        {'nothing_doc': False}
+        >>> from vbpsmc_gym.faults import WRAPPERS
+        >>> _ = WRAPPERS.pop("nothing_doc")  # this example's clean-up
+    """
+    if not (isinstance(cls, type) and issubclass(cls, Event)):
+        raise TypeError(f"an event must be a subclass of vbpsmc_gym.faults.Event, got {cls!r}")
+    if not (isinstance(name, str) and name.isidentifier()):
+        raise ValueError(f"an event's name must be an identifier, got {name!r}")
+    if name in WRAPPERS or name in PRESETS:
+        raise ValueError(f"the name {name!r} is taken; taken: {[*WRAPPERS, *PRESETS]}")
+    cls.name = name
+    WRAPPERS[name] = cls
+    return cls
 
 
 def fault_specs(faults: str | Sequence[str | FaultSpec]) -> list[FaultSpec]:

@@ -224,13 +224,26 @@ _SENSOR_NOISE = operator.attrgetter("_sensor_noise")
 
 
 def _events_of(env: gym.Env) -> list[Any]:
-    """The event wrappers around an arm, outermost first."""
+    """The event wrappers around an arm, outermost first.
+
+    Raises:
+        TypeError: For a wrapper that is not an :class:`~vbpsmc_gym.faults.Event`, or an
+            event that overrides ``step``: the vector env runs only an event's
+            ``before_step`` and ``after_step`` around its batched step, so its own ``step``
+            would be skipped.
+    """
     from vbpsmc_gym.faults import Event
 
     events = []
     while isinstance(env, gym.Wrapper):
         if not isinstance(env, Event):  # pragma: no cover - apply_faults adds only events
             raise TypeError(f"not an event wrapper: {type(env).__name__}")
+        if type(env).step is not Event.step:
+            raise TypeError(
+                f"event {type(env).__name__} ({env.name!r}) overrides step(), which the native "
+                "vector env cannot run (it calls before_step/after_step around its batched "
+                "step); move its work into those hooks, or use SyncVectorEnv of single envs"
+            )
         events.append(env)
         env = env.env
     return events
@@ -463,14 +476,27 @@ class VBPSMCArmVectorEnv(VectorEnv):
         faults: dict[str, np.ndarray] = {}
         if events[0]:
             faults = {event.name: np.zeros(self.num_envs, np.bool_) for event in events[0]}
-            contact = fl[_FL.contact_force_max].tolist()
             for i in np.flatnonzero(stepping):
-                arm = {"contact_force_max": contact[i]}  # what after_step reads of the info
+                arm = self._arm_info(fl, ints, flags, vec, int(i))  # the single env's info
                 for event in reversed(events[i]):
                     faults[event.name][i] = event.after_step(arm)
         obs = self._obs.copy()
         return _Advance(obs, rewards, terminated, truncated, stepping, fl, ints, flags, vec, faults,
                         reset_infos, t0)  # fmt: skip
+
+    @staticmethod
+    def _arm_info(
+        fl: np.ndarray, ints: np.ndarray, flags: np.ndarray, vec: np.ndarray, i: int
+    ) -> dict[str, Any]:
+        """Arm ``i``'s step info from the step's blocks, as the events' ``after_step`` gets it.
+
+        The single env's ``info``, its keys and values, but ``substeps``.
+        """
+        info: dict[str, Any] = {key: vec[row, i].copy() for key, row in _VEC._asdict().items()}
+        info.update({key: float(fl[row, i]) for key, row in _FL._asdict().items()})
+        info["violations"] = {key: int(ints[j, i]) for j, key in enumerate(VIOLATIONS)}
+        info.update({key: bool(flags[row, i]) for key, row in _FLAG._asdict().items()})
+        return info
 
     def _reset_done(
         self, done: np.ndarray, obs: np.ndarray
