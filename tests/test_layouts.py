@@ -123,3 +123,51 @@ def test_vector_env_refuses_an_event_that_overrides_step(registry: None) -> None
     with pytest.raises(TypeError, match=r"own_step_for_tests.*overrides step"):
         gym.make_vec("VBPSMCArm-v0", num_envs=1, vectorization_mode="vector_entry_point",
                      faults=["own_step_for_tests"])  # fmt: skip
+
+
+def test_an_env_pickled_before_the_named_layouts_unpickles() -> None:
+    import pickle
+
+    from helpers import assert_same
+
+    from vbpsmc_gym.envs.arm import VBPSMCArmEnv
+    from vbpsmc_gym.layouts import CFG, STATS
+
+    env = VBPSMCArmEnv(space="joint", dist_weight=2.0, goal_tolerance=0.03)
+    env.reset(seed=0)
+    state = env.__getstate__()
+    # The layout before the names: flat configuration and indices, weights as attributes.
+    cfg = state.pop("_cfg")
+    state["_fcfg"] = np.concatenate([cfg[CFG.speed_thr, :1], cfg[CFG.power, :1],
+                                     *(cfg[r] for r in (CFG.force_bound, CFG.joint_low,
+                                                        CFG.joint_high, CFG.ctrl_low,
+                                                        CFG.ctrl_high, CFG.cmd_low,
+                                                        CFG.cmd_half))])  # fmt: skip
+    index = state.pop("_index")
+    state["_idx"] = np.concatenate([[env._site_id], index.ravel()])
+    del state["_rec_cols"]
+    for name in ("dist_weight", "action_rate_weight", "goal_tolerance"):
+        state[name] = state.pop("_" + name)
+    state["_stats"] = state["_stats"][: STATS.dist + 1].copy()
+    old = VBPSMCArmEnv.__new__(VBPSMCArmEnv)
+    old.__setstate__(state)
+    assert old.dist_weight == 2.0 and old.goal_tolerance == 0.03
+    twin = pickle.loads(pickle.dumps(env))
+    for action in np.random.default_rng(1).uniform(-1, 1, (5, 2)).astype(np.float32):
+        assert_same(old.step(action), twin.step(action))
+
+
+def test_reward_weights_set_later_reach_the_compiled_step() -> None:
+    from vbpsmc_gym.envs.arm import VBPSMCArmEnv
+
+    env = VBPSMCArmEnv()
+    env.reset(seed=0)
+    env.dist_weight, env.action_rate_weight, env.goal_tolerance = 3.0, 0.0, 1.0
+    _, reward, _, _, info = env.step(np.zeros(2, np.float32))
+    assert info["reward_dist"] == -3.0 * info["distance"] and info["reward_action_rate"] == 0.0
+    assert reward == info["reward_dist"] and info["is_success"]  # 1 m: every distance
+    for name in ("dist_weight", "action_rate_weight", "goal_tolerance"):
+        with pytest.raises(ValueError, match=name):
+            setattr(env, name, -1.0)
+        with pytest.raises(TypeError, match=name):
+            setattr(env, name, "1")

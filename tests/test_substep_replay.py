@@ -29,7 +29,7 @@ from helpers import aggressive
 
 import vbpsmc_gym  # noqa: F401  (registers the env)
 from vbpsmc_gym.faults import PRESETS, SensorNoise, apply_faults
-from vbpsmc_gym.servos import Servo, make_servo
+from vbpsmc_gym.servos import SERVOS, Servo, make_servo
 
 ENV_ID = "VBPSMCArm-v0"
 JOINTS = ("shoulder", "elbow")
@@ -105,7 +105,7 @@ def standalone(base: Any, name: str, p0: np.ndarray) -> Servo:
 
 
 @pytest.mark.parametrize("space", ["task", "joint"])
-@pytest.mark.parametrize("servo", ["pid", "psmc", "vbpsmc"])
+@pytest.mark.parametrize("servo", list(SERVOS))  # every registered law
 def test_standalone_servo_replays_the_recorded_forces(servo: str, space: str) -> None:
     env = apply_faults(gym.make(ENV_ID, servo=servo, space=space, record_substeps=True), PRESET)
     env.reset(seed=4)

@@ -62,10 +62,14 @@ OUT = rows("OutRows", ("f", "u_star", "f_star", "u"))
 #: Statistics of one env step. ``rate`` and ``dist`` are the inputs of the rewards: the
 #: squared change of the action and the end effector's distance from the goal (the hypot of
 #: its offset ``dx``, ``dy``); ``n_done`` the ticks run, ``unstable`` 1 if MuJoCo diverged.
+#: The reach task's terms follow, computed once for the single and the vector env alike:
+#: ``reward_dist``, ``reward_rate`` and their sum ``reward``, ``cost`` (1 if any violation)
+#: and ``success`` (1 if ``dist`` is below the goal tolerance).
 STATS = rows(
     "Stats",
     ("speed_max", "force_max", "force_ratio_max", "n_speed", "n_force", "n_limit", "n_contact",
-     "contact_max", "unstable", "n_done", "invalid", "rate", "dx", "dy", "dist"),
+     "contact_max", "unstable", "n_done", "invalid", "rate", "dx", "dy", "dist", "reward_dist",
+     "reward_rate", "reward", "cost", "success"),
 )  # fmt: skip
 #: ``info["violations"]``: its keys and the statistics they count (the step's cost is 1 if any).
 VIOLATIONS = {"speed": STATS.n_speed, "force": STATS.n_force, "joint_limit": STATS.n_limit,
@@ -74,11 +78,11 @@ VIOLATIONS = {"speed": STATS.n_speed, "force": STATS.n_force, "joint_limit": STA
 #: Rows of the float configuration, each ``width = max(n, nj)`` wide: the speed threshold
 #: [m/s] and the power (column 0), the force bounds (``n``), the joints' ranges (``nj``), the
 #: motors' control ranges (``nj``) and the action map ``command = low + (a + 1) · half``
-#: (``n``).
+#: (``n``); then the reach task's reward weights and goal tolerance (column 0).
 CFG = rows(
     "ConfigRows",
     ("speed_thr", "power", "force_bound", "joint_low", "joint_high", "ctrl_low", "ctrl_high",
-     "cmd_low", "cmd_half"),
+     "cmd_low", "cmd_half", "dist_weight", "rate_weight", "goal_tol"),
 )  # fmt: skip
 #: Rows of the MuJoCo indices of the servoed joints (``nj`` columns): dof, qpos address,
 #: actuator and joint id.

@@ -309,9 +309,10 @@ def end(lp):  # pragma: no cover - compiled
     With ``lp.cons`` the constraint bit is the model's own again (``mj_forward`` between steps
     sees every constraint). Writes ``p_s(k) = p(k) + ∇a(k)/T`` (eq. 14e) into ``lp.proxy``,
     the observation of the new state into ``lp.obs``, the end effector's offset from the goal
-    into ``stats.dx``, ``stats.dy`` and its length (:func:`hypot`) into ``stats.dist``, and the
+    into ``stats.dx``, ``stats.dy`` and its length (:func:`hypot`) into ``stats.dist``, the
     violation counts as integers into ``lp.counts`` (the env's ``info["violations"]``:
-    Python's ``int()`` of five floats cost more than reading them).
+    Python's ``int()`` of five floats cost more than reading them), and the reach task's
+    terms (:func:`reach_terms`).
     """
     if lp.cons:
         set_flag(lp.flags, lp.constraint_bit, lp.constraint_own)
@@ -322,8 +323,27 @@ def end(lp):  # pragma: no cover - compiled
     stats[STATS.dx] = obs[OBS.ee_pos] - lp.goal[0]
     stats[STATS.dy] = obs[OBS.ee_pos + 1] - lp.goal[1]
     stats[STATS.dist] = hypot(stats[STATS.dx], stats[STATS.dy])
+    violated = False
     for j, k in enumerate(VIOLATION_COLUMNS):
         lp.counts[j] = np.int64(stats[k])
+        violated = violated or lp.counts[j] > 0
+    reach_terms(lp.cfg, stats, violated)
+
+
+@njit(cache=True, inline="always")
+def reach_terms(cfg, stats, violated):  # pragma: no cover - compiled
+    """The reach task's reward, cost and success of the step, into ``stats``.
+
+    ``reward_dist = -dist_weight · dist``, ``reward_rate = -rate_weight · |Δa|²`` (0 for an
+    invalid action), ``reward`` their sum; ``cost = 1`` if any violation was counted;
+    ``success = 1`` if ``dist < goal_tol``. The one place these are computed: the single env,
+    the vector env and the SB3 adapter read them.
+    """
+    stats[STATS.reward_dist] = -cfg[CFG.dist_weight, 0] * stats[STATS.dist]
+    stats[STATS.reward_rate] = -cfg[CFG.rate_weight, 0] * stats[STATS.rate]
+    stats[STATS.reward] = stats[STATS.reward_dist] + stats[STATS.reward_rate]
+    stats[STATS.cost] = 1.0 if violated else 0.0
+    stats[STATS.success] = 1.0 if stats[STATS.dist] < cfg[CFG.goal_tol, 0] else 0.0
 
 
 @njit(cache=True, _nrt=False)

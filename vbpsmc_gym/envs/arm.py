@@ -124,6 +124,41 @@ def _arena_floor(path: str, model: mujoco.MjModel) -> int:
     return spec.compile().narena
 
 
+def _named_layouts(state: dict[str, Any]) -> dict[str, Any]:
+    """An env's pickled state in today's layouts, from one pickled before they had names.
+
+    Then the float configuration was one flat array (``_fcfg``), the MuJoCo indices another
+    (``_idx``), the substep record's columns implicit, and the reach task's weights plain
+    attributes; the statistics had no reward terms.
+    """
+    if "_fcfg" not in state:
+        return state
+    state = dict(state)
+    for name in ("dist_weight", "action_rate_weight", "goal_tolerance"):
+        state["_" + name] = state.pop(name)
+    flat, nj = state.pop("_fcfg"), len(JOINTS)
+    cfg = np.zeros((len(CFG), 2))
+    cfg[CFG.speed_thr, 0], cfg[CFG.power, 0] = flat[0], flat[1]
+    rows = (CFG.force_bound, CFG.joint_low, CFG.joint_high, CFG.ctrl_low, CFG.ctrl_high,
+            CFG.cmd_low, CFG.cmd_half)  # fmt: skip
+    for k, row in enumerate(rows):
+        cfg[row] = flat[2 + 2 * k : 4 + 2 * k]
+    cfg[CFG.dist_weight, 0] = state["_dist_weight"]
+    cfg[CFG.rate_weight, 0] = state["_action_rate_weight"]
+    cfg[CFG.goal_tol, 0] = state["_goal_tolerance"]
+    state["_cfg"] = cfg
+    idx = state.pop("_idx")
+    index = np.zeros((len(INDEX), nj), dtype=np.int64)
+    for k, row in enumerate((INDEX.dof, INDEX.qpos, INDEX.actuator, INDEX.joint)):
+        index[row] = idx[1 + k * nj : 1 + (k + 1) * nj]
+    state["_index"] = index
+    state["_rec_cols"] = np.array(record_offsets(2, nj), dtype=np.int64)
+    stats = np.zeros(len(STATS))
+    stats[: len(state["_stats"])] = state["_stats"]
+    state["_stats"] = stats
+    return state
+
+
 class PythonLoopWarning(RuntimeWarning):
     """An env steps its 1 kHz loop in Python (its ``python_loop_reason`` says why)."""
 
@@ -131,7 +166,8 @@ class PythonLoopWarning(RuntimeWarning):
 # The statistics a step's info reads, in this order.
 _STEP_STATS = operator.itemgetter(
     STATS.speed_max, STATS.force_max, STATS.force_ratio_max, STATS.contact_max, STATS.unstable,
-    STATS.n_done, STATS.rate, STATS.dist,
+    STATS.n_done, STATS.dist, STATS.reward_dist, STATS.reward_rate, STATS.reward, STATS.cost,
+    STATS.success,
 )  # fmt: skip
 # step() unpacks the counts in this order.
 if tuple(VIOLATIONS) != ("speed", "force", "joint_limit", "contact", "invalid_action"):
@@ -343,9 +379,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self.joint_space = space == "joint"
         self.speed_limit = float(speed_limit)
         self.speed_tolerance = float(speed_tolerance)
-        self.goal_tolerance = float(goal_tolerance)
-        self.dist_weight = float(dist_weight)
-        self.action_rate_weight = float(action_rate_weight)
+        # The reach task's weights and tolerance live in the compiled step's configuration
+        # (the properties below), where the step computes its reward, cost and success.
+        self._goal_tolerance = float(goal_tolerance)
+        self._dist_weight = float(dist_weight)
+        self._action_rate_weight = float(action_rate_weight)
         self.reset_noise_scale = float(reset_noise_scale)
         self.record_substeps = _flag("record_substeps", record_substeps)
         self.render_mode = render_mode
@@ -480,7 +518,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         # Pickled before the loop depended on the model's arena: as then, the compiled one.
         defaults = {"_in_vector": False, "python_loop_reason": None, "_arena_min": 0,
                     "_model_file": ""}  # fmt: skip
-        state = {**defaults, **state}
+        state = _named_layouts({**defaults, **state})
         self.__dict__.update(state)
         self._attach()
 
@@ -498,6 +536,42 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"power must be in [0, 1], got {value!r}")
         self._power = value
         self._cfg[CFG.power, 0] = value
+
+    @property
+    def dist_weight(self) -> float:
+        """Weight of the distance in the reward (``reward_dist = -dist_weight · distance``)."""
+        return self._dist_weight
+
+    @dist_weight.setter
+    def dist_weight(self, value: float) -> None:
+        self._dist_weight = self._set_task_term("dist_weight", value, CFG.dist_weight)
+
+    @property
+    def action_rate_weight(self) -> float:
+        """Weight of the action's rate in the reward (``-action_rate_weight · |Δa|²``)."""
+        return self._action_rate_weight
+
+    @action_rate_weight.setter
+    def action_rate_weight(self, value: float) -> None:
+        self._action_rate_weight = self._set_task_term("action_rate_weight", value, CFG.rate_weight)
+
+    @property
+    def goal_tolerance(self) -> float:
+        """Distance to the goal [m] below which a step counts as a success."""
+        return self._goal_tolerance
+
+    @goal_tolerance.setter
+    def goal_tolerance(self, value: float) -> None:
+        if not (math.isfinite(_real("goal_tolerance", value)) and value > 0):
+            raise ValueError(f"goal_tolerance must be positive and finite, got {value!r}")
+        self._goal_tolerance = self._set_task_term("goal_tolerance", value, CFG.goal_tol)
+
+    def _set_task_term(self, name: str, value: float, row: int) -> float:
+        """``value`` checked (finite, ``>= 0``) and written into the step's configuration."""
+        if not (math.isfinite(_real(name, value)) and value >= 0):
+            raise ValueError(f"{name} must be >= 0 and finite, got {value!r}")
+        self._cfg[row, 0] = value = float(value)
+        return value
 
     @property
     def sensor_noise(self) -> float:
@@ -645,6 +719,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         cfg[CFG.joint_low], cfg[CFG.joint_high] = self._jnt_range
         cfg[CFG.ctrl_low], cfg[CFG.ctrl_high] = self._ctrl_range
         cfg[CFG.cmd_low], cfg[CFG.cmd_half] = self._cmd_low, self._cmd_half  # the action map
+        cfg[CFG.dist_weight, 0], cfg[CFG.rate_weight, 0] = (
+            self._dist_weight,
+            self._action_rate_weight,
+        )
+        cfg[CFG.goal_tol, 0] = self._goal_tolerance
         self._cfg = cfg
         if not getattr(self, "_needs_reset", True):
             new.reset(self._measure(), self._command)
@@ -1137,14 +1216,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                     stacklevel=2,
                 )
         obs = self._obs
-        speed_max, force_max, ratio_max, contact_max, unstable, n_done, rate, dist = _STEP_STATS(
-            self._stats.tolist()
-        )
+        (speed_max, force_max, ratio_max, contact_max, unstable, n_done, dist, reward_dist,
+         reward_rate, reward, cost, success) = _STEP_STATS(self._stats.tolist())  # fmt: skip
         n_speed, n_force, n_limit, n_contact, n_invalid = self._counts.tolist()  # ints
         unstable, invalid = bool(unstable), bool(n_invalid)
-        reward_dist = -self.dist_weight * dist
-        reward_rate = -self.action_rate_weight * rate  # rate: |Δaction|², 0 if invalid
-        reward = reward_dist + reward_rate
         violations = {  # VIOLATIONS spelt out (its order is checked at import)
             "speed": n_speed,
             "force": n_force,
@@ -1164,11 +1239,11 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             "distance": dist,
             "reward_dist": reward_dist,
             "reward_action_rate": reward_rate,
-            "cost": 1.0 if (n_speed or n_force or n_limit or n_contact or n_invalid) else 0.0,
+            "cost": cost,
             "violations": violations,
             "invalid_action": invalid,
             "sim_unstable": unstable,
-            "is_success": dist < self.goal_tolerance,
+            "is_success": success != 0.0,
         }
         if record:
             k = int(n_done)  # k < n_substeps if the simulation diverged

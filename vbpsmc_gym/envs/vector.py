@@ -125,10 +125,13 @@ _INVALID_ROW = tuple(VIOLATIONS).index("invalid_action")
 
 @njit(cache=True)
 def _finish(  # pragma: no cover - compiled
-    stepping, stats, counts, dist_weight, rate_weight, elapsed, max_steps, goal_tol, obs, pairs,
-    rewards, terminated, truncated, fl, ints, flags, vec,
+    stepping, stats, counts, elapsed, max_steps, obs, pairs, rewards, terminated, truncated, fl,
+    ints, flags, vec,
 ):  # fmt: skip
-    """Rewards, terminations and the batched ``info`` of a step: the single env's arithmetic.
+    """Rewards, terminations and the batched ``info`` of a step, from the arms' statistics.
+
+    The reward, cost and success are each arm's own (its compiled step's
+    ``_kernels.reach_terms``, as in the single env); this gathers them and counts the steps.
 
     ``stats`` holds every arm's step statistics (``_kernels``' columns), ``counts`` its
     violation counts (``_kernels.VIOLATIONS``' order). Fills ``rewards``, ``terminated``,
@@ -154,28 +157,23 @@ def _finish(  # pragma: no cover - compiled
             vec[r, e, 0] = vec[r, e, 1] = 0.0
         if not stepping[e]:
             continue
-        dist = stats[e, STATS.dist]
-        reward_dist = -dist_weight * dist
-        reward_rate = -rate_weight * stats[e, STATS.rate]  # |Δaction|², 0 if invalid
-        rewards[e] = reward_dist + reward_rate
+        rewards[e] = stats[e, STATS.reward]
         terminated[e] = stats[e, STATS.unstable] > 0
         elapsed[e] += 1
         truncated[e] = elapsed[e] >= max_steps
-        violated = False
         for j in range(counts.shape[1]):
             ints[j, e] = counts[e, j]
-            violated = violated or counts[e, j] > 0
         fl[_FL.ee_speed_max, e] = stats[e, STATS.speed_max]
         fl[_FL.force_max, e] = stats[e, STATS.force_max]
         fl[_FL.force_ratio_max, e] = stats[e, STATS.force_ratio_max]
         fl[_FL.contact_force_max, e] = stats[e, STATS.contact_max]
-        fl[_FL.distance, e] = dist
-        fl[_FL.reward_dist, e] = reward_dist
-        fl[_FL.reward_action_rate, e] = reward_rate
-        fl[_FL.cost, e] = 1.0 if violated else 0.0
+        fl[_FL.distance, e] = stats[e, STATS.dist]
+        fl[_FL.reward_dist, e] = stats[e, STATS.reward_dist]
+        fl[_FL.reward_action_rate, e] = stats[e, STATS.reward_rate]
+        fl[_FL.cost, e] = stats[e, STATS.cost]
         flags[_FLAG.invalid_action, e] = ints[_INVALID_ROW, e] > 0
         flags[_FLAG.sim_unstable, e] = terminated[e]
-        flags[_FLAG.is_success, e] = dist < goal_tol
+        flags[_FLAG.is_success, e] = stats[e, STATS.success] != 0.0
         for j in range(2):
             vec[_VEC.ee_pos, e, j] = obs[e, OBS.ee_pos + j]
             vec[_VEC.command, e, j] = pairs[_PAIR.command, e, j]
@@ -187,8 +185,8 @@ def _finish(  # pragma: no cover - compiled
 # rewards and info blocks.
 @njit(cache=True)
 def step_batch(  # pragma: no cover - compiled
-    active, table, threads, stats, counts, dist_weight, rate_weight, elapsed, max_steps,
-    goal_tol, obs, pairs, rewards, terminated, truncated, fl, ints, flags, vec,
+    active, table, threads, stats, counts, elapsed, max_steps, obs, pairs, rewards, terminated,
+    truncated, fl, ints, flags, vec,
 ):  # fmt: skip
     """One vector step: the arms, then :func:`_finish` (its arguments after ``threads``).
 
@@ -198,8 +196,8 @@ def step_batch(  # pragma: no cover - compiled
         run_batch_parallel(active, table, threads)
     else:
         run_batch_serial(active, table)
-    _finish(active, stats, counts, dist_weight, rate_weight, elapsed, max_steps, goal_tol, obs,
-            pairs, rewards, terminated, truncated, fl, ints, flags, vec)  # fmt: skip
+    _finish(active, stats, counts, elapsed, max_steps, obs, pairs, rewards, terminated, truncated,
+            fl, ints, flags, vec)  # fmt: skip
 
 
 class _Advance(NamedTuple):
@@ -466,9 +464,9 @@ class VBPSMCArmVectorEnv(VectorEnv):
         flags = np.empty((len(FLAG_INFO), n), np.bool_)
         vec = np.empty((len(VEC_INFO), n, 2))
         step_batch(
-            stepping, self._table, self._threads, self._stats, self._counts, e0.dist_weight,
-            e0.action_rate_weight, self._elapsed, self.max_episode_steps, e0.goal_tolerance,
-            self._obs, self._pairs, rewards, terminated, truncated, fl, ints, flags, vec,
+            stepping, self._table, self._threads, self._stats, self._counts, self._elapsed,
+            self.max_episode_steps, self._obs, self._pairs, rewards, terminated, truncated, fl,
+            ints, flags, vec,
         )  # fmt: skip
         if np.count_nonzero(terminated):  # diverged: the arm must be reset
             for i in np.flatnonzero(terminated):
