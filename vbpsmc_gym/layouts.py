@@ -77,29 +77,31 @@ VIOLATIONS = {"speed": STATS.n_speed, "force": STATS.n_force, "joint_limit": STA
 
 #: Rows of the float configuration, each ``width = max(n, nj)`` wide: the speed threshold
 #: [m/s] and the power (column 0), the force bounds (``n``), the joints' ranges (``nj``), the
-#: motors' control ranges (``nj``) and the action map ``command = low + (a + 1) · half``
-#: (``n``); then the reach task's reward weights and goal tolerance (column 0).
+#: motors' control ranges and gears (``nj``: torque = gear · control) and the action map
+#: ``command = low + (a + 1) · half`` (``n``); then the reach task's reward weights and goal
+#: tolerance (column 0).
 CFG = rows(
     "ConfigRows",
     ("speed_thr", "power", "force_bound", "joint_low", "joint_high", "ctrl_low", "ctrl_high",
-     "cmd_low", "cmd_half", "dist_weight", "rate_weight", "goal_tol"),
+     "gear", "cmd_low", "cmd_half", "dist_weight", "rate_weight", "goal_tol"),
 )  # fmt: skip
 #: Rows of the MuJoCo indices of the servoed joints (``nj`` columns): dof, qpos address,
-#: actuator and joint id.
-INDEX = rows("IndexRows", ("dof", "qpos", "actuator", "joint"))
+#: actuator, joint id and joint type (MuJoCo's ``mjtJoint``: hinge or slide).
+INDEX = rows("IndexRows", ("dof", "qpos", "actuator", "joint", "type"))
 #: Rows of the joints' limits as MuJoCo tests them (``mj_instantiateLimit``): ``±inf``: none.
 LIMIT = rows("LimitRows", ("low", "high", "margin"))
 
-#: Fields of the substep record: a name and its size in ``n`` (servo coordinates) and
-#: ``nj`` (servoed joints) as ``(constant, per n, per nj)``.
-RECORD_FIELDS: tuple[tuple[str, tuple[int, int, int]], ...] = (
-    ("ee_pos", (2, 0, 0)),
-    ("ee_vel", (2, 0, 0)),
-    ("command", (0, 1, 0)),
-    ("proxy", (0, 1, 0)),
-    ("force", (0, 1, 0)),
-    ("torque", (0, 0, 1)),
-    ("contact_force", (1, 0, 0)),
+#: Fields of the substep record: a name and its size in ``n`` (servo coordinates), ``nj``
+#: (servoed joints) and ``dims`` (the site's Jacobian rows, 2 or 3) as
+#: ``(constant, per n, per nj, per dims)``.
+RECORD_FIELDS: tuple[tuple[str, tuple[int, int, int, int]], ...] = (
+    ("ee_pos", (0, 0, 0, 1)),
+    ("ee_vel", (0, 0, 0, 1)),
+    ("command", (0, 1, 0, 0)),
+    ("proxy", (0, 1, 0, 0)),
+    ("force", (0, 1, 0, 0)),
+    ("torque", (0, 0, 1, 0)),
+    ("contact_force", (1, 0, 0, 0)),
 )
 #: Index of each record field in the record's offsets array (:func:`record_offsets`).
 RECORD = rows("RecordFields", tuple(name for name, _ in RECORD_FIELDS))
@@ -107,14 +109,18 @@ RECORD = rows("RecordFields", tuple(name for name, _ in RECORD_FIELDS))
 RECORD_SCALARS = ("contact_force",)
 
 
-def record_slices(n: int, nj: int) -> tuple[dict[str, slice], int]:
-    """The substep record's column slice per field for ``n`` coordinates and ``nj`` joints."""
-    return offsets([(name, c + a * n + b * nj) for name, (c, a, b) in RECORD_FIELDS])
+def record_slices(n: int, nj: int, dims: int = 2) -> tuple[dict[str, slice], int]:
+    """The substep record's column slice per field, and its width.
+
+    For ``n`` servo coordinates, ``nj`` servoed joints and a site Jacobian of ``dims`` rows.
+    """
+    sizes = [(name, c + a * n + b * nj + d * dims) for name, (c, a, b, d) in RECORD_FIELDS]
+    return offsets(sizes)
 
 
-def record_offsets(n: int, nj: int) -> list[int]:
+def record_offsets(n: int, nj: int, dims: int = 2) -> list[int]:
     """The first column of each record field (:data:`RECORD`'s order), then the width."""
-    slices, width = record_slices(n, nj)
+    slices, width = record_slices(n, nj, dims)
     return [s.start for s in slices.values()] + [width]
 
 
@@ -153,8 +159,8 @@ LOOP_FIELDS = (
 #: The loop's arrays, scalars and switches by name, as the compiled kernels receive them.
 Loop = namedtuple("Loop", LOOP_FIELDS)
 #: The sizes of the loop's arrays that a context row carries besides the addresses.
-SIZE_FIELDS = ("n", "nj", "n_site", "n_jnt", "n_q", "n_v", "n_u", "cfg_width", "n_rec", "n_col",
-               "n_sens", "n_warn", "n_warn_ids", "n_obs")  # fmt: skip
+SIZE_FIELDS = ("n", "nj", "dims", "n_site", "n_jnt", "n_q", "n_v", "n_u", "cfg_width", "n_rec",
+               "n_col", "n_sens", "n_warn", "n_warn_ids", "n_obs")  # fmt: skip
 #: Columns of a context row (int64), the compiled step's one argument: the :data:`Loop`'s
 #: fields (each array by its address) and the arrays' sizes (:data:`SIZE_FIELDS`).
 CTX = rows("Context", LOOP_FIELDS + SIZE_FIELDS)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 from llvmlite import ir
 from numba import carray, njit, types
@@ -51,35 +52,45 @@ N_STATS, N_CTX, N_PARAM, N_STATE, N_OUT = len(STATS), len(CTX), len(PARAM), len(
 N_INDEX, N_CFG, N_LIMIT, N_RECORD = len(INDEX), len(CFG), len(LIMIT), len(RECORD)
 VIOLATION_COLUMNS = tuple(VIOLATIONS.values())
 N_COUNTS = len(VIOLATIONS)
+SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)  # MuJoCo's joint types (INDEX.type)
 
 
-def record_fields(n: int, nj: int = 2) -> dict[str, slice | int]:
-    """Columns of the substep record by ``info["substeps"]`` key (``n`` servo coordinates).
+def record_fields(n: int, nj: int = 2, dims: int = 2) -> dict[str, slice | int]:
+    """Columns of the substep record by ``info["substeps"]`` key (see :func:`record_slices`).
 
     A slice per field, an int for the fields of one number (:data:`RECORD_SCALARS`).
     """
     return {
         name: cols.start if name in RECORD_SCALARS else cols
-        for name, cols in record_slices(n, nj)[0].items()
+        for name, cols in record_slices(n, nj, dims)[0].items()
     }
 
 
 @njit(cache=True, inline="always")
 def ee_jacobian(lp):  # pragma: no cover - compiled
-    """x-y rows of the end-effector site Jacobian of a chain of hinge joints, into ``lp.jac``.
+    """The site's translational Jacobian (x-y rows, or x-y-z) in the joints, into ``lp.jac``.
 
-    Column ``i`` is ``axis_i × (p_site − anchor_i)``, the formula of MuJoCo's ``mj_jac`` for a
-    hinge; computed here because one compiled call is cheaper than ``mj_jacSite`` from Python.
+    Column ``i`` is MuJoCo's ``mj_jac`` for joint ``i``: ``axis_i × (p_site − anchor_i)`` for a
+    hinge, ``axis_i`` for a slide (``INDEX.type``: MuJoCo's joint type); computed here because
+    one compiled call is cheaper than ``mj_jacSite`` from Python.
     """
     xpos, xanchor, xaxis, jac, site = lp.xpos, lp.xanchor, lp.xaxis, lp.jac, lp.site
+    rows = jac.shape[0]
     for i in range(lp.index.shape[1]):
         jnt = lp.index[INDEX.joint, i]
+        ax, ay, az = xaxis[jnt, 0], xaxis[jnt, 1], xaxis[jnt, 2]
+        if lp.index[INDEX.type, i] == SLIDE:
+            jac[0, i], jac[1, i] = ax, ay
+            if rows == 3:
+                jac[2, i] = az
+            continue
         rx = xpos[site, 0] - xanchor[jnt, 0]
         ry = xpos[site, 1] - xanchor[jnt, 1]
         rz = xpos[site, 2] - xanchor[jnt, 2]
-        ax, ay, az = xaxis[jnt, 0], xaxis[jnt, 1], xaxis[jnt, 2]
         jac[0, i] = ay * rz - az * ry
         jac[1, i] = az * rx - ax * rz
+        if rows == 3:
+            jac[2, i] = ax * ry - ay * rx
 
 
 @njit(cache=True, inline="always")
@@ -137,11 +148,12 @@ def apply_action(lp):  # pragma: no cover - compiled
 def tick(lp, i):  # pragma: no cover - compiled
     """Tick ``i`` of the step: one servo tick at the current (forward-computed) state.
 
-    Measures ``p(k)`` into ``lp.p`` (the joint angles, or the end effector's x-y), plus the
-    tick's encoder noise (``lp.noise[i]`` [rad] per joint where ``lp.noisy``; in task space
-    through the Jacobian, to first order: p + J δq); runs the servo law; writes the motors'
-    controls (``τ = f``, or ``τ = Jᵀ f`` in task space, within the control range, times the
-    power); updates the step's statistics and, where ``lp.record``, the record's row ``i``.
+    Measures ``p(k)`` into ``lp.p`` (the joint positions, or the site's position in the
+    Jacobian's 2 or 3 rows), plus the tick's encoder noise (``lp.noise[i]`` per joint where
+    ``lp.noisy``; in task space through the Jacobian, to first order: p + J δq); runs the
+    servo law; writes the motors' controls (``τ = f``, or ``τ = Jᵀ f`` in task space; the
+    control ``τ / gear`` within the control range, times the power); updates the step's
+    statistics and, where ``lp.record``, the record's row ``i``.
     """
     n = lp.cmd.shape[0]
     nj = lp.index.shape[1]
@@ -151,44 +163,49 @@ def tick(lp, i):  # pragma: no cover - compiled
     p, st, out, rec, rc = lp.p, lp.state, lp.out, lp.rec, lp.rec_cols
     site = lp.site
     row = i if lp.record else -1
+    dims = jacp.shape[0]
     ee_jacobian(lp)
-    # True end-effector velocity J q̇ (not the servo's backward difference).
+    # True site velocity J q̇ (not the servo's backward difference).
     vx = 0.0
     vy = 0.0
+    vz = 0.0
     for k in range(nj):
         qd = qvel[index[INDEX.dof, k]]
         vx += jacp[0, k] * qd
         vy += jacp[1, k] * qd
+        if dims == 3:
+            vz += jacp[2, k] * qd
     if lp.joint_space:
         for j in range(n):
             p[j] = qpos[index[INDEX.qpos, j]]
     else:
-        p[0] = xpos[site, 0]
-        p[1] = xpos[site, 1]
+        for j in range(n):
+            p[j] = xpos[site, j]
     if lp.noisy:
         for k in range(nj):
             dq = lp.noise[i, k]
             if lp.joint_space:
                 p[k] += dq
             else:
-                p[0] += jacp[0, k] * dq
-                p[1] += jacp[1, k] * dq
+                for j in range(n):
+                    p[j] += jacp[j, k] * dq
     servo_tick(lp.law, lp.axis, lp.params, st, lp.cmd, p, out)
     power = cfg[CFG.power, 0]
     for k in range(nj):
         if lp.joint_space:
             tau = out[OUT.f, k]
         else:
-            tau = (
-                jacp[0, k] * out[OUT.f, 0] + jacp[1, k] * out[OUT.f, 1]
-            )  # τ = Jᵀ f (statically equivalent)
-        # What the motor delivers: its torque limit (MuJoCo would clamp ctrl the same way),
-        # times the power available.
-        tau = power * min(max(tau, cfg[CFG.ctrl_low, k]), cfg[CFG.ctrl_high, k])
-        lp.ctrl[index[INDEX.actuator, k]] = tau
+            tau = jacp[0, k] * out[OUT.f, 0]  # τ = Jᵀ f (statically equivalent)
+            for j in range(1, n):
+                tau += jacp[j, k] * out[OUT.f, j]
+        # What the motor delivers: its control range (MuJoCo would clamp ctrl the same way)
+        # times its gear, times the power available.
+        gear = cfg[CFG.gear, k]
+        u = power * min(max(tau / gear, cfg[CFG.ctrl_low, k]), cfg[CFG.ctrl_high, k])
+        lp.ctrl[index[INDEX.actuator, k]] = u
         if row >= 0:
-            rec[row, rc[RECORD.torque] + k] = tau
-    speed = np.sqrt(vx * vx + vy * vy)
+            rec[row, rc[RECORD.torque] + k] = u * gear
+    speed = np.sqrt(vx * vx + vy * vy) if dims == 2 else np.sqrt(vx * vx + vy * vy + vz * vz)
     if speed > stats[STATS.speed_max]:
         stats[STATS.speed_max] = speed
     if speed > cfg[CFG.speed_thr, 0]:
@@ -218,6 +235,9 @@ def tick(lp, i):  # pragma: no cover - compiled
         rec[row, rc[RECORD.ee_pos] + 1] = xpos[site, 1]
         rec[row, rc[RECORD.ee_vel]] = vx
         rec[row, rc[RECORD.ee_vel] + 1] = vy
+        if dims == 3:
+            rec[row, rc[RECORD.ee_pos] + 2] = xpos[site, 2]
+            rec[row, rc[RECORD.ee_vel] + 2] = vz
         for j in range(n):
             rec[row, rc[RECORD.command] + j] = lp.cmd[j]
             # proxy, eq. (14e)
@@ -417,7 +437,7 @@ def loop_of(c):  # pragma: no cover - compiled
         index=carray(_i64_ptr(c[CTX.index]), (N_INDEX, nj)),
         cfg=carray(_f64_ptr(c[CTX.cfg]), (N_CFG, c[CTX.cfg_width])),
         stats=carray(_f64_ptr(c[CTX.stats]), N_STATS),
-        jac=carray(_f64_ptr(c[CTX.jac]), (2, nj)),
+        jac=carray(_f64_ptr(c[CTX.jac]), (c[CTX.dims], nj)),
         rec=carray(_f64_ptr(c[CTX.rec]), (c[CTX.n_rec], c[CTX.n_col])),
         rec_cols=carray(_i64_ptr(c[CTX.rec_cols]), N_RECORD + 1),
         noise=carray(_f64_ptr(c[CTX.noise]), (c[CTX.n_sub], nj)),

@@ -143,6 +143,7 @@ def _named_layouts(state: dict[str, Any]) -> dict[str, Any]:
             CFG.cmd_low, CFG.cmd_half)  # fmt: skip
     for k, row in enumerate(rows):
         cfg[row] = flat[2 + 2 * k : 4 + 2 * k]
+    cfg[CFG.gear] = 1.0  # the arm's motors: the only ones the env took then
     cfg[CFG.dist_weight, 0] = state["_dist_weight"]
     cfg[CFG.rate_weight, 0] = state["_action_rate_weight"]
     cfg[CFG.goal_tol, 0] = state["_goal_tolerance"]
@@ -151,7 +152,9 @@ def _named_layouts(state: dict[str, Any]) -> dict[str, Any]:
     index = np.zeros((len(INDEX), nj), dtype=np.int64)
     for k, row in enumerate((INDEX.dof, INDEX.qpos, INDEX.actuator, INDEX.joint)):
         index[row] = idx[1 + k * nj : 1 + (k + 1) * nj]
+    index[INDEX.type] = int(mujoco.mjtJoint.mjJNT_HINGE)  # the only kind the env took then
     state["_index"] = index
+    state["_gear"] = np.ones(nj)
     state["_rec_cols"] = np.array(record_offsets(2, nj), dtype=np.int64)
     stats = np.zeros(len(STATS))
     stats[: len(state["_stats"])] = state["_stats"]
@@ -628,6 +631,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._index = np.zeros((len(INDEX), len(ids)), dtype=np.int64)
         self._index[INDEX.dof], self._index[INDEX.qpos] = self._dofs, self._qadr
         self._index[INDEX.actuator], self._index[INDEX.joint] = act, ids
+        self._index[INDEX.type] = m.jnt_type[ids]
+        self._gear = m.actuator_gear[act, 0].copy()  # torque = gear · control
         self._goal_mocap = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "goal")]
         obstacle = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "obstacle")
         self._obstacle_mocap = m.body_mocapid[obstacle]
@@ -718,6 +723,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         cfg[CFG.force_bound] = np.broadcast_to(self.force_bound, (2,))
         cfg[CFG.joint_low], cfg[CFG.joint_high] = self._jnt_range
         cfg[CFG.ctrl_low], cfg[CFG.ctrl_high] = self._ctrl_range
+        cfg[CFG.gear] = self._gear
         cfg[CFG.cmd_low], cfg[CFG.cmd_half] = self._cmd_low, self._cmd_half  # the action map
         cfg[CFG.dist_weight, 0], cfg[CFG.rate_weight, 0] = (
             self._dist_weight,
@@ -861,9 +867,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             "constraint_bit": self._constraint_bit, "constraint_own": self._constraint_own,
             "noisy": self._sensor_noise > 0.0, "warnings0": self._warnings0,
             # the arrays' sizes
-            "n": 2, "nj": len(JOINTS), "n_site": m.nsite, "n_jnt": m.njnt, "n_q": m.nq,
-            "n_v": m.nv, "n_u": m.nu, "cfg_width": self._cfg.shape[1], "n_rec": rec.shape[0],
-            "n_col": rec.shape[1], "n_sens": m.nsensordata, "n_warn": len(warn),
+            "n": 2, "nj": len(JOINTS), "dims": self._jacp.shape[0], "n_site": m.nsite,
+            "n_jnt": m.njnt, "n_q": m.nq, "n_v": m.nv, "n_u": m.nu,
+            "cfg_width": self._cfg.shape[1], "n_rec": rec.shape[0], "n_col": rec.shape[1],
+            "n_sens": m.nsensordata, "n_warn": len(warn),
             "n_warn_ids": len(self._warning_ids), "n_obs": len(self._obs),
         }  # fmt: skip
         for name, value in values.items():
