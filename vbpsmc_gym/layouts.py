@@ -134,24 +134,24 @@ OBS = namedtuple("Observation", OBS_SLICES)(*(s.start for s in OBS_SLICES.values
 
 #: What one env step's loop works on (:class:`Loop`): ``fn_step1``, ``fn_step2``: MuJoCo's C
 #: functions; ``model``, ``data``: their structs; ``n_sub``: ticks per step; ``law``, ``axis``,
-#: ``joint_space``, ``record``, ``noisy``: switches; ``site``, ``sensor_adr``: the end effector
-#: and the contact sensor; ``warnings0``: MuJoCo's divergence warnings at reset. Arrays
-#: (float64 unless said): the servo's ``params``/``state``/``out``; ``cmd``, ``p``: the held
-#: command and the measurement; MuJoCo's ``xpos`` ... ``ctrl``; ``index`` (int64,
-#: :data:`INDEX`), ``cfg`` (:data:`CFG`), ``stats`` (:data:`STATS`), ``jac`` (scratch),
-#: ``rec`` and ``rec_cols`` (int64, :func:`record_offsets`), ``noise``, ``sensor``, ``warn``
-#: (MuJoCo's int32 warning counters), ``warn_ids`` (int64), ``goal``, ``action``, ``act_in``
-#: (the policy's raw action), ``obs_low``/``obs_high``/``obs``, ``proxy``, ``counts`` (int64,
-#: :data:`VIOLATIONS`' order), ``flags`` (the model's ``opt.disableflags``, int32, where the
-#: step switches collisions, ``skip_parked_collisions``; else empty), ``mocap``/``home`` (the
-#: obstacle's ``mocap_pos`` and its parked position), ``limits`` (:data:`LIMIT`). Then
-#: MuJoCo's disable bits and the model's own values of them (``contact_bit``/``contact_own``,
-#: ``constraint_bit``/``constraint_own``, int32), and ``cons``: whether the step switches the
-#: constraint stage too.
+#: ``joint_space``, ``record``, ``noisy``: switches; ``has_task``: whether the reach task's action
+#: map, observation and terms run too (the arm; a bare shield: no); ``site``, ``sensor_adr``: the
+#: end effector and the contact sensor (-1: none); ``warnings0``: MuJoCo's divergence warnings at
+#: reset. Arrays (float64 unless said): the servo's ``params``/``state``/``out``; ``cmd``, ``p``:
+#: the held command and the measurement; MuJoCo's ``xpos`` ... ``ctrl``; ``index`` (int64,
+#: :data:`INDEX`), ``cfg`` (:data:`CFG`), ``stats`` (:data:`STATS`), ``jac`` (scratch), ``rec`` and
+#: ``rec_cols`` (int64, :func:`record_offsets`), ``noise``, ``sensor``, ``warn`` (MuJoCo's int32
+#: warning counters), ``warn_ids`` (int64), ``goal``, ``action``, ``act_in`` (the policy's raw
+#: action), ``obs_low``/``obs_high``/``obs``, ``proxy``, ``counts`` (int64, :data:`VIOLATIONS`'
+#: order), ``flags`` (the model's ``opt.disableflags``, int32, where the step switches collisions,
+#: ``skip_parked_collisions``; else empty), ``mocap``/``home`` (the obstacle's ``mocap_pos`` and its
+#: parked position), ``limits`` (:data:`LIMIT`). Then MuJoCo's disable bits and the model's own
+#: values of them (``contact_bit``/``contact_own``, ``constraint_bit``/``constraint_own``, int32),
+#: and ``cons``: whether the step switches the constraint stage too.
 LOOP_FIELDS = (
     "fn_step1", "fn_step2", "model", "data", "n_sub", "law", "axis", "joint_space", "record",
-    "noisy", "site", "sensor_adr", "warnings0", "params", "state", "out", "cmd", "p", "xpos",
-    "xanchor", "xaxis", "qpos", "qvel", "ctrl", "index", "cfg", "stats", "jac", "rec",
+    "noisy", "has_task", "site", "sensor_adr", "warnings0", "params", "state", "out", "cmd", "p",
+    "xpos", "xanchor", "xaxis", "qpos", "qvel", "ctrl", "index", "cfg", "stats", "jac", "rec",
     "rec_cols", "noise", "sensor", "warn", "warn_ids", "goal", "action", "act_in", "obs_low",
     "obs_high", "obs", "proxy", "counts", "flags", "mocap", "home", "limits", "contact_bit",
     "contact_own", "cons", "constraint_bit", "constraint_own",

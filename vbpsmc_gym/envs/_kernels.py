@@ -20,6 +20,8 @@ array and allocate none (``docs/speed.md`` has what both save). Every index is a
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -247,14 +249,14 @@ def tick(lp, i):  # pragma: no cover - compiled
 
 @njit(cache=True, inline="always")
 def after_step2(lp, i):  # pragma: no cover - compiled
-    """After ``mj_step2`` of tick ``i``: the obstacle contact it resolved, the constraint switch.
+    """After ``mj_step2`` of tick ``i``: the contact it resolved, the constraint switch.
 
-    Reads MuJoCo's contact sensor (``found``, then the net force in the world frame); with
-    ``lp.cons``, switches the constraint stage for the ``mj_step1`` that follows
-    (:func:`switch_constraints`).
+    Reads MuJoCo's contact sensor at ``lp.sensor_adr`` (``found``, then the net force in the
+    world frame; -1: no sensor, no contact counted); with ``lp.cons``, switches the constraint
+    stage for the ``mj_step1`` that follows (:func:`switch_constraints`).
     """
     sensordata, adr, stats = lp.sensor, lp.sensor_adr, lp.stats
-    found = sensordata[adr]
+    found = sensordata[adr] if adr >= 0 else 0.0
     force = 0.0
     if found > 0:
         fx, fy, fz = sensordata[adr + 1], sensordata[adr + 2], sensordata[adr + 3]
@@ -319,7 +321,8 @@ def begin(lp):  # pragma: no cover - compiled
     if lp.flags.shape[0]:
         switch_collisions(lp.flags, lp.contact_bit, lp.contact_own, lp.mocap, lp.home)
     lp.stats[:] = 0.0
-    apply_action(lp)
+    if lp.has_task:
+        apply_action(lp)
 
 
 @njit(cache=True, inline="always")
@@ -339,15 +342,19 @@ def end(lp):  # pragma: no cover - compiled
     st, prm, stats, obs = lp.state, lp.params, lp.stats, lp.obs
     for j in range(lp.proxy.shape[0]):
         lp.proxy[j] = st[STATE.p_prev, j] + st[STATE.da, j] / prm[PARAM.T, j]
-    observe(lp)
-    stats[STATS.dx] = obs[OBS.ee_pos] - lp.goal[0]
-    stats[STATS.dy] = obs[OBS.ee_pos + 1] - lp.goal[1]
-    stats[STATS.dist] = hypot(stats[STATS.dx], stats[STATS.dy])
+    if lp.has_task:
+        observe(lp)
+        stats[STATS.dx] = obs[OBS.ee_pos] - lp.goal[0]
+        stats[STATS.dy] = obs[OBS.ee_pos + 1] - lp.goal[1]
+        stats[STATS.dist] = hypot(stats[STATS.dx], stats[STATS.dy])
     violated = False
     for j, k in enumerate(VIOLATION_COLUMNS):
         lp.counts[j] = np.int64(stats[k])
         violated = violated or lp.counts[j] > 0
-    reach_terms(lp.cfg, stats, violated)
+    if lp.has_task:
+        reach_terms(lp.cfg, stats, violated)
+    else:
+        stats[STATS.cost] = 1.0 if violated else 0.0
 
 
 @njit(cache=True, inline="always")
@@ -420,6 +427,7 @@ def loop_of(c):  # pragma: no cover - compiled
         joint_space=c[CTX.joint_space] != 0,
         record=c[CTX.record] != 0,
         noisy=c[CTX.noisy] != 0,
+        has_task=c[CTX.has_task] != 0,
         site=c[CTX.site],
         sensor_adr=c[CTX.sensor_adr],
         warnings0=c[CTX.warnings0],
@@ -468,6 +476,53 @@ def loop_of(c):  # pragma: no cover - compiled
 def run_row(c):  # pragma: no cover - compiled
     """:func:`run_substeps` on the loop of the context row ``c`` (one env step)."""
     run_substeps(loop_of(c))
+
+
+def write_row(
+    c: np.ndarray, held: dict[Any, Any], arrays: Mapping[str, np.ndarray], values: Mapping[str, Any]
+) -> dict[Any, Any]:
+    """Bind a context row: the addresses of ``arrays`` and the ``values``, by column name.
+
+    Only arrays that are new since the last call (``held``: the row and each column's array)
+    have their address fetched (``.ctypes`` costs ~1 µs). The caller keeps every array alive
+    as long as the row is used, and binds anew when one is replaced.
+
+    Returns:
+        The ``held`` dict for the next call.
+
+    Raises:
+        RuntimeError: For an array that is not C-contiguous float64 or int64 (the kernels
+            read it by address).
+    """
+    if held.get(-1) is not c:  # a new row (a vector env's): every address anew
+        held = {-1: c}
+    for name, array in arrays.items():
+        if held.get(name) is not array:
+            if not (array.flags.c_contiguous and array.dtype in (np.float64, np.int64)):
+                raise RuntimeError("internal: arrays passed by address must be C-contiguous")
+            c[getattr(CTX, name)] = array.ctypes.data
+            held[name] = array
+    for name, value in values.items():
+        c[getattr(CTX, name)] = value
+    return held
+
+
+def python_loop(model: Any, data: Any, c: np.ndarray, n_substeps: int) -> None:
+    """One step of the loop of the context row ``c``, with MuJoCo called through its bindings.
+
+    The same kernels as :func:`run_row`, each on the same row (:func:`begin_row` ...), with
+    ``mj_step2`` and ``mj_step1`` called from Python, so that MuJoCo's errors raise
+    (``mujoco.FatalError``) instead of ending the process. Bit-identical to :func:`run_row`.
+    """
+    begin_row(c)
+    for i in range(n_substeps):
+        tick_row(c, i)
+        mujoco.mj_step2(model, data)
+        after_step2_row(c, i)
+        mujoco.mj_step1(model, data)
+        if ticked_row(c, i):
+            break
+    end_row(c)
 
 
 # The Python loop's steps, each on the context row: the same kernels as run_row's, with

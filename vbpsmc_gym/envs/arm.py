@@ -195,7 +195,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     torque. Each tick runs ``mj_step2`` after the servo and ``mj_step1`` after that, so the
     servo always measures ``p(k)`` at the current state. The ticks of an env step run in one
     compiled call (``_kernels.run_row``, which calls MuJoCo's C functions directly);
-    ``_run_substeps_python`` is the same loop through the Python bindings, bit-identical.
+    ``_kernels.python_loop`` is the same loop through the Python bindings, bit-identical.
 
     ## Action Space
     ``Box(-1, 1, (2,), float32)``, mapped affinely onto the command rectangle
@@ -846,15 +846,6 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             "obs": self._obs, "proxy": self._proxy, "counts": self._counts,
             "mocap": self._obstacle_pos, "home": self._obstacle_home, "limits": self._limits,
         }  # fmt: skip
-        if self._held.get(-1) is not c:  # a new row (a vector env's): every address anew
-            self._held = {-1: c}
-        held = self._held
-        for name, array in arrays.items():
-            if held.get(name) is not array:  # only new arrays: .ctypes costs ~1 us each
-                if not (array.flags.c_contiguous and array.dtype in (np.float64, np.int64)):
-                    raise RuntimeError("internal: arrays passed by address must be C-contiguous")
-                c[getattr(CTX, name)] = array.ctypes.data
-                held[name] = array
         flags = self._flags_address() if self._skip_parked else 0
         values = {
             "warn": warn.ctypes.data, "fn_step1": _mjcall.STEP1, "fn_step2": _mjcall.STEP2,
@@ -865,7 +856,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             "contact_bit": self._contact_bit, "contact_own": self._contact_own,
             "cons": flags != 0 and self._skip_constraints,
             "constraint_bit": self._constraint_bit, "constraint_own": self._constraint_own,
-            "noisy": self._sensor_noise > 0.0, "warnings0": self._warnings0,
+            "noisy": self._sensor_noise > 0.0, "warnings0": self._warnings0, "has_task": True,
             # the arrays' sizes
             "n": 2, "nj": len(JOINTS), "dims": self._jacp.shape[0], "n_site": m.nsite,
             "n_jnt": m.njnt, "n_q": m.nq, "n_v": m.nv, "n_u": m.nu,
@@ -873,8 +864,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             "n_sens": m.nsensordata, "n_warn": len(warn),
             "n_warn_ids": len(self._warning_ids), "n_obs": len(self._obs),
         }  # fmt: skip
-        for name, value in values.items():
-            c[getattr(CTX, name)] = value
+        self._held = kern.write_row(c, self._held, arrays, values)
         self._bound = self._binding()
         self._obs_ee = self._obs[OBS_SLICES["ee_pos"]]
 
@@ -1209,7 +1199,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             full = self._warning_count(_ARENA_FULL)
             try:
-                self._run_substeps_python()
+                kern.python_loop(self.model, self.data, self._ctx, self.n_substeps)
             except mujoco.FatalError:
                 self._needs_reset = True  # the step stopped half-way: MjData is inconsistent
                 raise
@@ -1266,25 +1256,6 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     def _draw_noise(self) -> None:
         """This step's encoder noise, one draw per tick and joint from ``np_random``."""
         self._noise[:] = self.np_random.normal(0.0, self._sensor_noise, self._noise.shape)
-
-    def _run_substeps_python(self) -> None:
-        """The same loop as ``_kernels.run_row``, with MuJoCo called from Python.
-
-        The same kernels on the same context row, with ``mj_step2`` and ``mj_step1`` called
-        through the bindings (so that MuJoCo's errors raise). Used where MuJoCo's C library
-        cannot be located or its arena could run out, and by the tests, which check that both
-        give bit-identical trajectories.
-        """
-        m, d, c = self.model, self.data, self._ctx
-        kern.begin_row(c)
-        for i in range(self.n_substeps):
-            kern.tick_row(c, i)
-            mujoco.mj_step2(m, d)
-            kern.after_step2_row(c, i)
-            mujoco.mj_step1(m, d)
-            if kern.ticked_row(c, i):
-                break
-        kern.end_row(c)
 
     # ---------------------------------------------------------------------------- render
     def render(self) -> np.ndarray | None:
