@@ -171,3 +171,40 @@ def test_reward_weights_set_later_reach_the_compiled_step() -> None:
             setattr(env, name, -1.0)
         with pytest.raises(TypeError, match=name):
             setattr(env, name, "1")
+
+
+def test_a_servo_without_a_compiled_law_is_refused_where_it_is_set() -> None:
+    from vbpsmc_gym.envs.arm import VBPSMCArmEnv
+    from vbpsmc_gym.servos import PSMC
+
+    class Unknown(PSMC):
+        law = len(layouts.LAW)
+
+    env = VBPSMCArmEnv()
+    with pytest.raises(ValueError, match="no compiled kernel"):
+        env.set_servo(Unknown())
+    with pytest.raises(ValueError, match="no compiled kernel"):
+        VBPSMCArmEnv(servo=Unknown())
+
+
+def test_register_event_refuses_a_class_registered_already(registry: None) -> None:
+    from vbpsmc_gym.faults import CommandDelay
+
+    with pytest.raises(ValueError, match="registered already"):
+        register_event("delay_alias", CommandDelay)
+    assert CommandDelay.name == "command_delay"
+
+
+def test_vector_arms_keep_their_own_reward_weights() -> None:
+    # Each arm's reward uses its own weights, as N single envs under SyncVectorEnv do.
+    weights = (0.5, 2.0, 4.0)
+    envs = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    sync = gym.vector.SyncVectorEnv([lambda: gym.make("VBPSMCArm-v0") for _ in weights])
+    for vec_arm, single, w in zip(envs.unwrapped.envs, sync.envs, weights, strict=True):
+        vec_arm.dist_weight = single.unwrapped.dist_weight = w
+    envs.reset(seed=0)
+    sync.reset(seed=0)
+    for action in np.random.default_rng(2).uniform(-1, 1, (5, 3, 2)).astype(np.float32):
+        a, b = envs.step(action), sync.step(action)
+        np.testing.assert_array_equal(a[1], b[1])
+        np.testing.assert_array_equal(a[4]["reward_dist"], b[4]["reward_dist"])

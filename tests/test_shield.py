@@ -19,6 +19,7 @@ from vbpsmc_gym.shield import Shield
 
 ROBOT = """
 <mujoco model="three_axis">
+  <compiler angle="radian"/>
   <option timestep="0.001"/>
   <worldbody>
     <body name="base">
@@ -128,7 +129,9 @@ def test_the_python_loop_is_the_compiled_one_bit_for_bit() -> None:
 def test_bounds_hold_and_violations_are_counted(space: str) -> None:
     shield = make("vbpsmc", space, speed_limit=0.05)
     infos = [shield.step(c) for c in commands(space, shield)]
-    assert max(i["force_ratio_max"] for i in infos) <= 1.0 + 1e-9
+    assert sum(i["violations"]["joint_limit"] for i in infos) == 0  # the commands are inside
+    assert max(i["force_ratio_max"] for i in infos) > 0.99  # F is reached ...
+    assert max(i["force_ratio_max"] for i in infos) <= 1.0 + 1e-9  # ... and never passed
     assert sum(i["violations"]["force"] for i in infos) == 0
     speeds = np.concatenate([np.linalg.norm(i["substeps"]["ee_vel"], axis=1) for i in infos])
     assert sum(i["violations"]["speed"] for i in infos) == np.count_nonzero(speeds > 0.0505)
@@ -179,3 +182,85 @@ def test_bad_input_is_refused_by_name() -> None:
         shield.step(np.array([0.0, np.nan, 0.0]))
     with pytest.raises(ValueError, match="shape"):
         shield.step(np.zeros(2))
+
+
+def test_planar_task_space_on_three_joints_and_a_force_bound() -> None:
+    # n = 2 coordinates (the site's x-y) on nj = 3 joints; a given force bound is counted.
+    model, data = robot()
+    shield = Shield(model, data, joints=JOINTS, actuators=JOINTS, site="tip", space="task",
+                    dims=2, servo="pid", servo_params=gains("pid", "task"), n_substeps=20,
+                    force_bound=5.0, record_substeps=True)  # fmt: skip
+    shield.reset()
+    info = shield.step(shield.command + np.array([0.05, 0.0]))
+    assert info["substeps"]["force"].shape == (20, 2) and info["substeps"]["torque"].shape == (
+        20, 3)  # fmt: skip
+    over = np.linalg.norm(info["substeps"]["force"], axis=1) > 5.0 * (1 + 1e-9)
+    assert info["violations"]["force"] == np.count_nonzero(over) > 0
+    with pytest.raises(ValueError, match="force_bound"):
+        Shield(model, data, joints=JOINTS, actuators=JOINTS, site="tip", space="task",
+               dims=2, servo="pid", servo_params=gains("pid", "task"),
+               force_bound=(1.0, 2.0, 3.0))  # fmt: skip
+
+
+def test_every_divergence_is_reported() -> None:
+    # MuJoCo resets its data (and zeroes its warning counters) when it diverges: each of
+    # several divergences, with resets between, must be reported.
+    model, data = robot()
+    model.actuator_ctrllimited[:] = 0  # unlimited motors, and gains far too stiff for 1 ms
+    stiff = {"K": 1e9, "B": 1e6, "L": 1e9, "norm": "axis"}
+    shield = Shield(model, data, joints=JOINTS, actuators=JOINTS, site="tip", servo="pid",
+                    servo_params=stiff, n_substeps=20)  # fmt: skip
+    for attempt in range(3):
+        data.qpos[:] = (0.3, -0.4, 0.05)
+        data.qvel[:] = 0.0
+        shield.reset()
+        unstable = False
+        for _ in range(5):
+            unstable = shield.step(shield.command + 0.5)["sim_unstable"]
+            if unstable:
+                break
+        assert unstable, f"attempt {attempt}"
+        with pytest.raises(RuntimeError, match="reset"):
+            shield.step(shield.command)
+
+
+def test_a_shield_cannot_be_copied_or_pickled() -> None:
+    import pickle
+
+    shield = make("pid", "joint")
+    for copy_it in (copy.copy, copy.deepcopy, pickle.dumps):
+        with pytest.raises(TypeError, match="cannot be pickled or copied"):
+            copy_it(shield)
+
+
+def test_the_robot_must_fit_the_shield() -> None:
+    extra = ROBOT.replace(
+        "  </worldbody>",
+        '    <body name="side" pos="0 1 0"><joint name="free_hinge" axis="0 0 1"/>'
+        '<geom type="sphere" size="0.05" mass="0.2"/></body>\n  </worldbody>',
+    ).replace(
+        "  </actuator>",
+        '    <position name="servo" joint="free_hinge" kp="10"/>\n'
+        '    <motor name="side" joint="free_hinge"/>\n  </actuator>',
+    )
+    model = mujoco.MjModel.from_xml_string(extra)
+    data = mujoco.MjData(model)
+    kw = {"site": "tip", "servo": "pid"}
+    with pytest.raises(ValueError, match="does not move site"):
+        Shield(model, data, joints=("yaw", "free_hinge"), actuators=("yaw", "side"), **kw)
+    with pytest.raises(ValueError, match="must be a <motor>"):
+        Shield(model, data, joints=("free_hinge",), actuators=("servo",), **kw)
+    with pytest.raises(ValueError, match="names"):
+        Shield(model, data, joints=("yaw", None), actuators=("yaw", "pitch"), **kw)
+    with pytest.raises(ValueError, match="site"):
+        Shield(model, data, joints=("yaw",), actuators=("yaw",), site=None, servo="pid")
+    with pytest.raises(ValueError, match="distinct"):
+        Shield(model, data, joints=("yaw", "yaw"), actuators=("yaw", "yaw"), **kw)
+    with pytest.raises(TypeError, match="record_substeps"):
+        Shield(model, data, joints=("yaw",), actuators=("yaw",), record_substeps="no", **kw)
+    shield = Shield(model, data, joints=("yaw",), actuators=("yaw",), **kw)
+    shield.reset()
+    with pytest.raises(TypeError, match="real numbers"):
+        shield.step(np.array([1 + 2j]))
+    with pytest.raises(AttributeError):
+        shield.data = mujoco.MjData(model)  # fixed: a new robot is a new shield

@@ -34,7 +34,9 @@ from typing import Any
 
 import numpy as np
 
-SERVO_NAMES = ("pid", "psmc", "vbpsmc")
+from vbpsmc_gym.servos import SERVOS
+
+SERVO_NAMES = tuple(SERVOS)  # every registered law, in the registry's order
 DEFAULT_FAULTS = ("none", "command_spike", "power_loss", "contact")
 POLICIES = ("aggressive", "random")
 #: Events with a time window (the others last the whole episode).

@@ -15,6 +15,7 @@ import argparse
 import numpy as np
 
 from vbpsmc_gym.envs import VBPSMCArmEnv
+from vbpsmc_gym.servos import SERVOS
 
 
 def step_rollout(servo: str, seconds: float = 3.0, speed_limit: float = 0.25) -> dict[str, float]:
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> None:
         f"{'servo':8} {'peak speed':>11} {'t > limit':>10} {'peak force':>11} "
         f"{'overshoot':>10} {'cost':>5} {'final err':>10}"
     )
-    for servo in ("pid", "psmc", "vbpsmc"):
+    for servo in SERVOS:
         r = step_rollout(servo, args.seconds, args.speed_limit)
         print(
             f"{servo:8} {r['peak_speed']:9.3f}m/s {r['time_over_speed_limit']:9.3f}s "

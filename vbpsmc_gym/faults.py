@@ -449,7 +449,9 @@ PRESETS: dict[str, list[FaultSpec]] = {
 def register_event(name: str, cls: type[Event]) -> type[Event]:
     """Register an event wrapper by ``name``, for :func:`apply_faults` and ``faults=``.
 
-    Its hooks then run in the single env (``apply_faults``) and in the native vector env
+    An event with parameters records them for its spec as the built-in ones do, with
+    ``gym.utils.RecordConstructorArgs.__init__(self, **kwargs)`` in its ``__init__``. Its
+    hooks then run in the single env (``apply_faults``) and in the native vector env
     (``VBPSMCArmVectorEnv(faults=...)``) alike; ``info["faults"][name]`` reports it. The
     vector env runs only an event's ``before_step`` and ``after_step``, so an event that
     overrides ``step`` is refused there.
@@ -480,6 +482,8 @@ def register_event(name: str, cls: type[Event]) -> type[Event]:
         raise ValueError(f"an event's name must be an identifier, got {name!r}")
     if name in WRAPPERS or name in PRESETS:
         raise ValueError(f"the name {name!r} is taken; taken: {[*WRAPPERS, *PRESETS]}")
+    if cls in WRAPPERS.values():  # its name is what info["faults"] reports: one per class
+        raise ValueError(f"{cls.__name__} is registered already, as {cls.name!r}")
     cls.name = name
     WRAPPERS[name] = cls
     return cls

@@ -41,7 +41,7 @@ import numpy as np
 from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs import _mjcall
 from vbpsmc_gym.layouts import CFG, CTX, INDEX, LIMIT, PARAM, STATS, VIOLATIONS, record_offsets
-from vbpsmc_gym.servos import SERVOS, Servo
+from vbpsmc_gym.servos import SERVOS, Servo, check_law
 
 #: MuJoCo's warnings for a diverged simulation (it then resets mjData silently).
 DIVERGENCE_WARNINGS = (
@@ -54,8 +54,10 @@ _JOINT_TYPES = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLID
 
 
 def _names(model: mujoco.MjModel, kind: mujoco.mjtObj, names: Sequence[str], what: str) -> list:
-    if isinstance(names, str) or not names:
-        raise ValueError(f"{what} must be a non-empty sequence of names, got {names!r}")
+    if isinstance(names, str) or not names or not all(isinstance(n, str) for n in names):
+        raise ValueError(f"{what} must be a non-empty sequence of names (str), got {names!r}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"{what} must be distinct, got {names!r}")
     ids = [mujoco.mj_name2id(model, kind, name) for name in names]
     missing = [name for name, i in zip(names, ids, strict=True) if i < 0]
     if missing:
@@ -70,10 +72,11 @@ class Shield:
         model: The robot's model; its timestep is the servo's sampling period ``T``.
         data: Its data (stepped in place).
         joints: Names of the servoed joints, hinge or slide, each with one dof.
-        actuators: Names of the motors driving them, one per joint in the same order
-            (transmission on that joint; ``torque = gear · control``).
+        actuators: Names of the ``<motor>`` actuators driving them, one per joint in the
+            same order (``torque = gear · control``, within the control range).
         site: Name of the site whose position the servo controls in ``space="task"``, and
-            whose speed counts against ``speed_limit``; required.
+            whose speed (from the servoed joints' velocities, ``J q̇``) counts against
+            ``speed_limit``; required, and every joint must move it.
         space: ``"joint"`` (the servo acts on the joint positions, ``f`` is the joint torque
             or force) or ``"task"`` (on the site's position, ``τ = Jᵀ f``).
         dims: Coordinates of the site that count: 2 (x-y, a planar robot) or 3.
@@ -84,7 +87,8 @@ class Shield:
         n_substeps: Ticks per :meth:`step` (the command is held over them).
         speed_limit: Site speed limit [m/s] for counting speed violations (``inf``: none).
         speed_tolerance: Relative tolerance of that count.
-        force_bound: Force bound for counting force violations (default: the servo's ``F``).
+        force_bound: Force bound for counting force violations, one number or one per
+            coordinate (default: the servo's ``F``; PID has none, so give one to count them).
         record_substeps: Add ``info["substeps"]`` to every step.
         contact_sensor: Name of a MuJoCo contact sensor (``found``, then the net force)
             whose contacts are counted (``None``: none).
@@ -130,29 +134,40 @@ class Shield:
         for name, value in (("speed_limit", speed_limit), ("speed_tolerance", speed_tolerance)):
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not value >= 0:
                 raise ValueError(f"{name} must be a number >= 0, got {value!r}")
-        self.model, self.data = model, data
+        self._model, self._data = model, data
         self.space, self.joint_space, self.dims = space, space == "joint", int(dims)
-        self.n_substeps = int(n_substeps)
+        self._n_substeps = int(n_substeps)
         jnt = _names(model, mujoco.mjtObj.mjOBJ_JOINT, joints, "joints")
         act = _names(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuators, "actuators")
         if len(act) != len(jnt):
             raise ValueError(f"one actuator per joint: {len(jnt)} joints, {len(act)} actuators")
-        for j, a in zip(jnt, act, strict=True):
+        for name, j, a in zip(actuators, jnt, act, strict=True):
+            joint = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
             if int(model.jnt_type[j]) not in _JOINT_TYPES:
-                raise ValueError(
-                    f"joint {mujoco.mj_id2name(model, 3, j)!r} must be a hinge or slide"
-                )
-            if (
-                model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT
-                or model.actuator_trnid[a, 0] != j
-            ):
-                raise ValueError(
-                    f"actuator {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a)!r} "
-                    f"must drive joint {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)!r}"
-                )
+                raise ValueError(f"joint {joint!r} must be a hinge or slide")
+            motor = (
+                model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
+                and model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
+                and model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
+                and model.actuator_gainprm[a, 0] == 1.0
+            )
+            if not motor:  # the loop writes ctrl = τ / gear, the control of a plain motor
+                raise ValueError(f"actuator {name!r} must be a <motor> (force = gear · ctrl)")
+            drives = model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+            if not (drives and model.actuator_trnid[a, 0] == j):
+                raise ValueError(f"actuator {name!r} must drive joint {joint!r}")
+        if not isinstance(site, str):
+            raise ValueError(f"site must be a site's name (str), got {site!r}")
         self.site_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
         if self.site_id < 0:
             raise ValueError(f"the model has no site {site!r}")
+        ancestors, body = set(), int(model.site_bodyid[self.site_id])
+        while body > 0:
+            ancestors.add(body)
+            body = int(model.body_parentid[body])
+        for name, j in zip(joints, jnt, strict=True):
+            if int(model.jnt_bodyid[j]) not in ancestors:  # its Jacobian column would be wrong
+                raise ValueError(f"joint {name!r} does not move site {site!r}")
         nj = len(jnt)
         self.n = nj if self.joint_space else self.dims  # the servo's coordinates
         self.index = np.zeros((len(INDEX), nj), dtype=np.int64)
@@ -183,11 +198,18 @@ class Shield:
         self.sensor_adr = -1
         if contact_sensor is not None:
             sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, contact_sensor)
-            if sid < 0 or model.sensor_type[sid] != mujoco.mjtSensor.mjSENS_CONTACT:
-                raise ValueError(f"the model has no contact sensor {contact_sensor!r}")
+            if (
+                sid < 0
+                or model.sensor_type[sid] != mujoco.mjtSensor.mjSENS_CONTACT
+                or model.sensor_dim[sid] < 4
+            ):
+                raise ValueError(
+                    f"the model has no contact sensor {contact_sensor!r} reporting found and "
+                    "the net force (data='found force', 4 numbers)"
+                )
             self.sensor_adr = int(model.sensor_adr[sid])
         # The loop's own arrays, and the task's (unused here: has_task is off).
-        self.command = np.zeros(self.n)
+        self._command = np.zeros(self.n)
         self.proxy = np.zeros(self.n)
         self.stats = np.zeros(len(STATS))
         self.counts = np.zeros(len(VIOLATIONS), dtype=np.int64)
@@ -201,9 +223,12 @@ class Shield:
                         "act_in": np.zeros(self.n), "obs_low": np.zeros(1),
                         "obs_high": np.zeros(1), "obs": np.zeros(1), "mocap": np.zeros(3),
                         "home": np.zeros(3)}  # fmt: skip
+        for name, value in (("record_substeps", record_substeps), ("python_loop", python_loop)):
+            if not isinstance(value, bool | np.bool_):
+                raise TypeError(f"{name} must be a bool, got {value!r}")
         self.record_substeps = bool(record_substeps)
         self.python_loop = bool(python_loop) or _mjcall.STEP1 == 0 or _mjcall.STEP2 == 0
-        self._sensor_noise, self._warnings0 = 0.0, 0
+        self._sensor_noise = 0.0
         self._needs_reset = True
         self._ctx = np.zeros(len(CTX), dtype=np.int64)
         self._held: dict[Any, Any] = {}
@@ -228,6 +253,7 @@ class Shield:
             new = servo.replace(**params)
         else:
             raise ValueError(f"servo must be one of {list(SERVOS)} or a Servo, got {servo!r}")
+        check_law(new)
         if not math.isclose(new.config.T, self.model.opt.timestep, rel_tol=1e-12):
             raise ValueError(
                 f"servo T={new.config.T} must equal the model timestep {self.model.opt.timestep}"
@@ -240,13 +266,18 @@ class Shield:
         if self._force_bound_arg is None:
             bound = new.params[PARAM.F].copy()
         else:
-            bound = np.broadcast_to(np.asarray(self._force_bound_arg, np.float64), (self.n,)).copy()
+            bound = np.asarray(self._force_bound_arg, np.float64).reshape(-1)
+            if bound.size not in (1, self.n):
+                raise ValueError(
+                    f"force_bound must be one number or {self.n}, got {self._force_bound_arg!r}"
+                )
+            bound = np.broadcast_to(bound, (self.n,)).copy()
         if np.any(~(bound > 0)):
             raise ValueError(f"force_bound must be positive, got {self._force_bound_arg!r}")
         self.servo, self.force_bound = new, bound
         self.cfg[CFG.force_bound, : self.n] = bound
         if not self._needs_reset:
-            new.reset(self.measure(), self.command)
+            new.reset(self.measure(), self._command)
         self._bind()
 
     @property
@@ -288,16 +319,18 @@ class Shield:
         """Hold still at the robot's current state (``mj_forward`` first).
 
         The command and the proxy start at the measured position; ``seed`` reseeds
-        :attr:`rng` (the encoder noise).
+        :attr:`rng` (the encoder noise). MuJoCo's divergence warnings are cleared
+        (``data.warning[...].number``): a divergence is seen as their rise, and MuJoCo's own
+        reset after one leaves them at 1.
         """
         if seed is not None:
             self.rng = np.random.default_rng(seed)
+        for w in DIVERGENCE_WARNINGS:
+            self.data.warning[w].number = 0
         mujoco.mj_forward(self.model, self.data)
         p0 = self.measure()
-        self.command[:] = p0
+        self._command[:] = p0
         self.servo.reset(p0)
-        self._warnings0 = sum(int(self.data.warning.number[w]) for w in DIVERGENCE_WARNINGS)
-        self._ctx[CTX.warnings0] = self._warnings0
         self._needs_reset = False
 
     def step(self, command: Any) -> dict[str, Any]:
@@ -316,26 +349,36 @@ class Shield:
         """
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
-        cmd = np.asarray(command, dtype=np.float64)
+        cmd = np.asarray(command)
+        if cmd.dtype.kind not in "fiu":
+            raise TypeError(f"command must hold real numbers, got dtype {cmd.dtype}")
+        cmd = cmd.astype(np.float64)
         if cmd.shape != (self.n,):
             raise ValueError(f"command must have shape ({self.n},), got {cmd.shape}")
         if not np.all(np.isfinite(cmd)):
             raise ValueError(f"command must be finite, got {cmd!r}")
-        self.command[:] = cmd
+        self._command[:] = cmd
         if self._sensor_noise > 0.0:
             self.noise[:] = self.rng.normal(0.0, self._sensor_noise, self.noise.shape)
         if self._bound != self._binding():
             self._bind()
         t0 = self.data.time
+        # The divergence baseline is taken anew at every step: MuJoCo's reset after a divergence
+        # zeroes its counters, and data may have been reset outside the shield.
+        self._ctx[CTX.warnings0] = self._warning_count()
         if self.python_loop:
-            kern.python_loop(self.model, self.data, self._ctx, self.n_substeps)
+            try:
+                kern.python_loop(self.model, self.data, self._ctx, self.n_substeps)
+            except mujoco.FatalError:
+                self._needs_reset = True  # the step stopped half-way
+                raise
         else:
             kern.run_row(self._ctx)
         stats = STATS.__class__._make(self.stats.tolist())
         counts = dict(zip(VIOLATIONS, self.counts.tolist(), strict=True))
         del counts["invalid_action"]  # the shield takes no actions
         info: dict[str, Any] = {
-            "command": self.command.copy(),
+            "command": self._command.copy(),
             "proxy": self.proxy.copy(),
             "ee_speed_max": stats.speed_max,
             "force_max": stats.force_max,
@@ -354,6 +397,41 @@ class Shield:
             self._needs_reset = True
         return info
 
+    def _warning_count(self) -> int:
+        number = self.data.warning.number
+        return sum(int(number[w]) for w in DIVERGENCE_WARNINGS)
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The robot's model (fixed: a shield for another model is a new ``Shield``)."""
+        return self._model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The robot's data, stepped in place (fixed, as the model).
+
+        Stepped or reset outside the shield, the data needs ``mj_forward`` before the next
+        :meth:`step` (which measures the state it finds); :meth:`reset` does that.
+        """
+        return self._data
+
+    @property
+    def n_substeps(self) -> int:
+        """Ticks per :meth:`step` (fixed)."""
+        return self._n_substeps
+
+    @property
+    def command(self) -> np.ndarray:
+        """The held command in the servo's space (a copy; :meth:`step` sets it)."""
+        return self._command.copy()
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Refused: the shield's compiled loop holds addresses into its own MjData."""
+        raise TypeError(
+            "a Shield cannot be pickled or copied (its loop holds the addresses of its "
+            "arrays and of MjData); make a new Shield on a copy of the data"
+        )
+
     def _binding(self) -> tuple[Any, ...]:
         servo = self.servo
         return (id(servo.state), id(servo.out), id(servo.params), self.record_substeps)
@@ -367,7 +445,7 @@ class Shield:
                        warn)  # fmt: skip
         arrays = {
             "params": servo.params, "state": servo.state[0], "out": servo.out[0],
-            "cmd": self.command, "p": self._p, "xpos": d.site_xpos, "xanchor": d.xanchor,
+            "cmd": self._command, "p": self._p, "xpos": d.site_xpos, "xanchor": d.xanchor,
             "xaxis": d.xaxis, "qpos": d.qpos, "qvel": d.qvel, "ctrl": d.ctrl,
             "index": self.index, "cfg": self.cfg, "stats": self.stats, "jac": self._jac,
             "rec": rec, "rec_cols": self._rec_cols, "noise": self.noise,
@@ -382,7 +460,7 @@ class Shield:
             "record": self.record_substeps, "site": self.site_id, "has_task": False,
             "sensor_adr": self.sensor_adr, "flags": 0, "contact_bit": 0, "contact_own": 0,
             "cons": False, "constraint_bit": 0, "constraint_own": 0,
-            "noisy": self._sensor_noise > 0.0, "warnings0": self._warnings0,
+            "noisy": self._sensor_noise > 0.0, "warnings0": self._warning_count(),
             "n": self.n, "nj": nj, "dims": self.dims, "n_site": m.nsite, "n_jnt": m.njnt,
             "n_q": m.nq, "n_v": m.nv, "n_u": m.nu, "cfg_width": self.cfg.shape[1],
             "n_rec": rec.shape[0], "n_col": rec.shape[1], "n_sens": m.nsensordata,

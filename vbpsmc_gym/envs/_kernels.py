@@ -203,10 +203,12 @@ def tick(lp, i):  # pragma: no cover - compiled
         # What the motor delivers: its control range (MuJoCo would clamp ctrl the same way)
         # times its gear, times the power available.
         gear = cfg[CFG.gear, k]
-        u = power * min(max(tau / gear, cfg[CFG.ctrl_low, k]), cfg[CFG.ctrl_high, k])
+        if gear != 1.0:  # most motors have gear 1: no division there (the same bits)
+            tau /= gear
+        u = power * min(max(tau, cfg[CFG.ctrl_low, k]), cfg[CFG.ctrl_high, k])
         lp.ctrl[index[INDEX.actuator, k]] = u
         if row >= 0:
-            rec[row, rc[RECORD.torque] + k] = u * gear
+            rec[row, rc[RECORD.torque] + k] = u if gear == 1.0 else u * gear
     speed = np.sqrt(vx * vx + vy * vy) if dims == 2 else np.sqrt(vx * vx + vy * vy + vz * vz)
     if speed > stats[STATS.speed_max]:
         stats[STATS.speed_max] = speed

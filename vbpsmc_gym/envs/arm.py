@@ -32,7 +32,7 @@ from vbpsmc_gym.layouts import (
     VIOLATIONS,
     record_offsets,
 )
-from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo
+from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo, check_law
 
 SPACES = ("task", "joint")
 JOINTS = ("shoulder", "elbow")
@@ -143,7 +143,7 @@ def _named_layouts(state: dict[str, Any]) -> dict[str, Any]:
             CFG.cmd_low, CFG.cmd_half)  # fmt: skip
     for k, row in enumerate(rows):
         cfg[row] = flat[2 + 2 * k : 4 + 2 * k]
-    cfg[CFG.gear] = 1.0  # the arm's motors: the only ones the env took then
+    cfg[CFG.gear] = 1.0  # the env ignored the gear then: control = torque
     cfg[CFG.dist_weight, 0] = state["_dist_weight"]
     cfg[CFG.rate_weight, 0] = state["_action_rate_weight"]
     cfg[CFG.goal_tol, 0] = state["_goal_tolerance"]
@@ -154,7 +154,7 @@ def _named_layouts(state: dict[str, Any]) -> dict[str, Any]:
         index[row] = idx[1 + k * nj : 1 + (k + 1) * nj]
     index[INDEX.type] = int(mujoco.mjtJoint.mjJNT_HINGE)  # the only kind the env took then
     state["_index"] = index
-    state["_gear"] = np.ones(nj)
+    state["_gear"] = np.ones(nj)  # as then, whatever the model's gear
     state["_rec_cols"] = np.array(record_offsets(2, nj), dtype=np.int64)
     stats = np.zeros(len(STATS))
     stats[: len(state["_stats"])] = state["_stats"]
@@ -488,7 +488,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         """Derive the views into ``data`` and a fresh context row (at creation and unpickling)."""
         self._attach_views()
         self._opt = self.model.opt  # for check_timestep(): 0.1 us a read, model.opt 0.4 us
-        # The context row of the compiled step (_kernels.C_*): the addresses of the arrays
+        # The context row of the compiled step (layouts.CTX): the addresses of the arrays
         # above, the servo's and MuJoCo's. _bind() writes it; step() re-binds whenever the
         # servo's arrays, the force configuration or record_substeps changed.
         self._ctx = np.zeros(len(CTX), dtype=np.int64)
@@ -633,6 +633,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._index[INDEX.actuator], self._index[INDEX.joint] = act, ids
         self._index[INDEX.type] = m.jnt_type[ids]
         self._gear = m.actuator_gear[act, 0].copy()  # torque = gear · control
+        if np.any(self._gear == 0):
+            raise ValueError(f"the motors {JOINTS} need a gear other than 0")
         self._goal_mocap = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "goal")]
         obstacle = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "obstacle")
         self._obstacle_mocap = m.body_mocapid[obstacle]
@@ -711,6 +713,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(
                 f"servo must be one of {list(SERVOS)} or a Servo instance, got {servo!r}"
             )
+        check_law(new)
         _check_servo_T(new, self.model.opt.timestep)
         if new.config.n not in (None, 2):
             raise ValueError(f"servo gains are for {new.config.n} coordinates; the arm has 2")

@@ -211,7 +211,7 @@ class _Advance(NamedTuple):
     fl: np.ndarray  # the info's float entries (FLOAT_INFO rows), 0 where not stepping
     ints: np.ndarray  # the violation counts (_kernels.VIOLATIONS rows)
     flags: np.ndarray  # the info's bool entries (FLAG_INFO rows)
-    vec: np.ndarray  # the info's vector entries (VEC_INFO rows): (4, n, 2)
+    vec: np.ndarray  # the info's vector entries (VEC_INFO rows): (len(VEC_INFO), n, 2)
     faults: dict[str, np.ndarray]  # per event: whether it was active (the wrappers' flags)
     reset_infos: dict[int, dict[str, Any]]
     t0: np.ndarray | None  # the arms' times before the step, where substeps are recorded
@@ -338,7 +338,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         self._stats = np.zeros((n, len(STATS)))
         self._counts = np.zeros((n, len(VIOLATIONS)), dtype=np.int64)
         self._obs = np.zeros((n, e0._obs.shape[0]))
-        self._pairs = np.zeros((3, n, 2))  # every arm's command, proxy and goal
+        self._pairs = np.zeros((len(_PAIR), n, 2))  # every arm's command, proxy and goal
         self._cmd, self._proxy, self._goal = (self._pairs[r] for r in _PAIR)
         self._act = np.zeros((n, 2))
         self._act_in = np.zeros((n, 2))
@@ -488,7 +488,8 @@ class VBPSMCArmVectorEnv(VectorEnv):
     ) -> dict[str, Any]:
         """Arm ``i``'s step info from the step's blocks, as the events' ``after_step`` gets it.
 
-        The single env's ``info``, its keys and values, but ``substeps``.
+        The single env's ``info``, its keys and values, but ``substeps`` and ``faults`` (which
+        an event nested inside another sees in the single env).
         """
         info: dict[str, Any] = {key: vec[row, i].copy() for key, row in _VEC._asdict().items()}
         info.update({key: float(fl[row, i]) for key, row in _FL._asdict().items()})

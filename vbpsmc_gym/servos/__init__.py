@@ -30,6 +30,19 @@ if any(getattr(LAW, name, None) != cls.law for name, cls in SERVOS.items()):  # 
     raise ImportError("vbpsmc_gym.servos.SERVOS and vbpsmc_gym.layouts.LAW disagree")
 
 
+def check_law(servo: Servo) -> None:
+    """Raise ``ValueError`` unless ``servo``'s law has a compiled kernel (:data:`LAW`).
+
+    The envs' compiled loops can run no other law; a ``Servo`` subclass of one's own must be
+    added as a built-in (``docs/extending.md``).
+    """
+    if servo.law not in range(len(LAW)):
+        raise ValueError(
+            f"{type(servo).__name__} has law id {servo.law}, which no compiled kernel runs; "
+            f"the compiled laws: {dict(LAW._asdict())}"
+        )
+
+
 def make_servo(name: str, **params: Any) -> Servo:
     """Build a servo by name (``"pid"``, ``"psmc"``, ``"vbpsmc"``) with keyword gains.
 
@@ -53,6 +66,7 @@ __all__ = [
     "PSMCConfig",
     "Servo",
     "VBPSMCConfig",
+    "check_law",
     "make_servo",
     "sat",
 ]
