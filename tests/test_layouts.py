@@ -208,3 +208,22 @@ def test_vector_arms_keep_their_own_reward_weights() -> None:
         a, b = envs.step(action), sync.step(action)
         np.testing.assert_array_equal(a[1], b[1])
         np.testing.assert_array_equal(a[4]["reward_dist"], b[4]["reward_dist"])
+
+
+def test_the_envs_arguments_are_one_checked_config() -> None:
+    import dataclasses
+
+    from vbpsmc_gym.envs.arm import ArmConfig, VBPSMCArmEnv
+
+    env = VBPSMCArmEnv(space="joint", speed_limit=0.3, record_substeps=1)
+    assert env.config == ArmConfig(space="joint", speed_limit=0.3, record_substeps=True)
+    assert env.config.record_substeps is True  # 1 is a spelling of True
+    assert [f.name for f in dataclasses.fields(ArmConfig)] == list(
+        VBPSMCArmEnv.__init__.__code__.co_varnames[1 : len(dataclasses.fields(ArmConfig)) + 1]
+    )
+    with pytest.raises(ValueError, match="speed_limit"):
+        ArmConfig(speed_limit=0.0)
+    with pytest.raises(TypeError, match="skip_parked_collisions"):
+        ArmConfig(skip_parked_collisions="yes")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        env.config.space = "task"

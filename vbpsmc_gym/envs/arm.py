@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import numbers
@@ -35,6 +36,7 @@ from vbpsmc_gym.layouts import (
 from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo, check_law
 
 SPACES = ("task", "joint")
+RENDER_MODES = ("human", "rgb_array")
 JOINTS = ("shoulder", "elbow")
 SITE = "end_effector"
 
@@ -183,6 +185,64 @@ def _check_servo_T(servo: Servo, timestep: float) -> None:
         raise ValueError(f"servo T={servo.config.T} must equal the model timestep {timestep}")
 
 
+@dataclasses.dataclass(frozen=True)
+class ArmConfig:
+    """The keyword arguments of :class:`VBPSMCArmEnv`, checked; their meaning is the env's.
+
+    What can be checked without the model is checked here (types, ranges, names); the rest
+    (frame sizes against the framebuffer, ``control_dt`` against the timestep, the servo and
+    ``force_bound`` against the model) when the env is made.
+
+    Raises:
+        TypeError: For a number, switch or path of the wrong type, naming the argument.
+        ValueError: For a value out of range or an unknown name, naming the argument.
+    """
+
+    servo: str | Servo = "vbpsmc"
+    servo_params: Mapping[str, Any] | None = None
+    space: str = "task"
+    control_dt: float = 0.02
+    speed_limit: float = 0.25
+    speed_tolerance: float = 0.01
+    force_bound: float | tuple[float, ...] | None = None
+    goal_tolerance: float = 0.02
+    dist_weight: float = 1.0
+    action_rate_weight: float = 0.01
+    reset_noise_scale: float = 0.05
+    record_substeps: bool = False
+    render_mode: str | None = None
+    width: int = 480
+    height: int = 480
+    model_file: str | os.PathLike | None = None
+    skip_parked_collisions: bool = False
+
+    def __post_init__(self) -> None:
+        if self.space not in SPACES:
+            raise ValueError(f"space must be one of {list(SPACES)}, got {self.space!r}")
+        if self.render_mode is not None and self.render_mode not in RENDER_MODES:
+            raise ValueError(
+                f"render_mode must be one of {list(RENDER_MODES)} or None, got {self.render_mode!r}"
+            )
+        for name in ("speed_limit", "goal_tolerance", "control_dt"):
+            value = getattr(self, name)
+            if not (math.isfinite(_real(name, value)) and value > 0):
+                raise ValueError(f"{name} must be positive and finite, got {value!r}")
+        # The reward subtracts both weights: a negative one would reward what it should cost.
+        for name in ("speed_tolerance", "dist_weight", "action_rate_weight", "reset_noise_scale"):
+            value = getattr(self, name)
+            if not (math.isfinite(_real(name, value)) and value >= 0):
+                raise ValueError(f"{name} must be >= 0 and finite, got {value!r}")
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+                raise TypeError(f"{name} must be an int [pixels], got {value!r}")
+        path = self.model_file
+        if path is not None and not isinstance(path, str | os.PathLike):
+            raise TypeError(f"model_file must be a path (str or os.PathLike), got {path!r}")
+        for name in ("record_substeps", "skip_parked_collisions"):
+            object.__setattr__(self, name, _flag(name, getattr(self, name)))
+
+
 class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     """Reach a goal with a two-link planar arm whose position servo is PID, PSMC or VB-PSMC.
 
@@ -304,12 +364,13 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
       again bit-identically, for another ~9% of the step; between steps the model's flags are
       its own.
 
-    Numbers of the wrong type raise ``TypeError`` and values out of range ``ValueError``, both
-    naming the argument, when the env is made; ``record_substeps`` and
+    ``env.unwrapped.config`` holds the arguments, checked (:class:`ArmConfig`). Numbers of the
+    wrong type raise ``TypeError`` and values out of range ``ValueError``, both naming the
+    argument, when the env is made; ``record_substeps`` and
     ``skip_parked_collisions`` must be bools (or 0 or 1).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 50}
 
     def __init__(
         self,
@@ -331,36 +392,17 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         model_file: str | None = None,
         skip_parked_collisions: bool = False,
     ) -> None:
-        if space not in SPACES:
-            raise ValueError(f"space must be one of {list(SPACES)}, got {space!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, "
-                f"got {render_mode!r}"
-            )
+        #: The arguments the env was made with, checked (:class:`ArmConfig`).
+        self.config = config = ArmConfig(
+            servo=servo, servo_params=servo_params, space=space, control_dt=control_dt,
+            speed_limit=speed_limit, speed_tolerance=speed_tolerance, force_bound=force_bound,
+            goal_tolerance=goal_tolerance, dist_weight=dist_weight,
+            action_rate_weight=action_rate_weight, reset_noise_scale=reset_noise_scale,
+            record_substeps=record_substeps, render_mode=render_mode, width=width,
+            height=height, model_file=model_file, skip_parked_collisions=skip_parked_collisions,
+        )  # fmt: skip
         if render_mode == "human":
             _check_display()
-        for name, value in (
-            ("speed_limit", speed_limit),
-            ("goal_tolerance", goal_tolerance),
-            ("control_dt", control_dt),
-        ):
-            if not (math.isfinite(_real(name, value)) and value > 0):
-                raise ValueError(f"{name} must be positive and finite, got {value!r}")
-        # The reward subtracts both weights: a negative one would reward what it should cost.
-        for name, value in (
-            ("speed_tolerance", speed_tolerance),
-            ("dist_weight", dist_weight),
-            ("action_rate_weight", action_rate_weight),
-            ("reset_noise_scale", reset_noise_scale),
-        ):
-            if not (math.isfinite(_real(name, value)) and value >= 0):
-                raise ValueError(f"{name} must be >= 0 and finite, got {value!r}")
-        for name, value in (("width", width), ("height", height)):
-            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-                raise TypeError(f"{name} must be an int [pixels], got {value!r}")
-        if model_file is not None and not isinstance(model_file, str | os.PathLike):
-            raise TypeError(f"model_file must be a path (str or os.PathLike), got {model_file!r}")
 
         path = str(model_path() if model_file is None else model_file)
         self.model = mujoco.MjModel.from_xml_path(path)
@@ -388,7 +430,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._dist_weight = float(dist_weight)
         self._action_rate_weight = float(action_rate_weight)
         self.reset_noise_scale = float(reset_noise_scale)
-        self.record_substeps = _flag("record_substeps", record_substeps)
+        self.record_substeps = config.record_substeps
         self.render_mode = render_mode
         self.width, self.height = int(width), int(height)
 
@@ -404,7 +446,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._tick = timestep  # what the servo's T and n_substeps were made for
 
         self._lookup_ids()
-        self._skip_parked = _flag("skip_parked_collisions", skip_parked_collisions)
+        self._skip_parked = config.skip_parked_collisions
         self._flags0 = int(self.model.opt.disableflags)  # the model's own, kept while placed
         self._contact_bit = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         self._contact_own = self._flags0 & self._contact_bit
@@ -520,7 +562,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             del state["servo"]
         # Pickled before the loop depended on the model's arena: as then, the compiled one.
         defaults = {"_in_vector": False, "python_loop_reason": None, "_arena_min": 0,
-                    "_model_file": ""}  # fmt: skip
+                    "_model_file": "", "config": None}  # fmt: skip
         state = _named_layouts({**defaults, **state})
         self.__dict__.update(state)
         self._attach()
