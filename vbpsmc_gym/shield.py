@@ -41,6 +41,7 @@ import numpy as np
 from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs import _mjcall
 from vbpsmc_gym.layouts import CFG, CTX, INDEX, LIMIT, PARAM, STATS, VIOLATIONS, record_offsets
+from vbpsmc_gym.robot import servoed_joints
 from vbpsmc_gym.servos import SERVOS, Servo, check_law
 
 #: MuJoCo's warnings for a diverged simulation (it then resets mjData silently).
@@ -50,19 +51,6 @@ DIVERGENCE_WARNINGS = (
     int(mujoco.mjtWarning.mjWARN_BADQACC),
     int(mujoco.mjtWarning.mjWARN_BADCTRL),
 )
-_JOINT_TYPES = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
-
-
-def _names(model: mujoco.MjModel, kind: mujoco.mjtObj, names: Sequence[str], what: str) -> list:
-    if isinstance(names, str) or not names or not all(isinstance(n, str) for n in names):
-        raise ValueError(f"{what} must be a non-empty sequence of names (str), got {names!r}")
-    if len(set(names)) != len(names):
-        raise ValueError(f"{what} must be distinct, got {names!r}")
-    ids = [mujoco.mj_name2id(model, kind, name) for name in names]
-    missing = [name for name, i in zip(names, ids, strict=True) if i < 0]
-    if missing:
-        raise ValueError(f"the model has no {what} {missing}")
-    return ids
 
 
 class Shield:
@@ -137,64 +125,17 @@ class Shield:
         self._model, self._data = model, data
         self.space, self.joint_space, self.dims = space, space == "joint", int(dims)
         self._n_substeps = int(n_substeps)
-        jnt = _names(model, mujoco.mjtObj.mjOBJ_JOINT, joints, "joints")
-        act = _names(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuators, "actuators")
-        if len(act) != len(jnt):
-            raise ValueError(f"one actuator per joint: {len(jnt)} joints, {len(act)} actuators")
-        for name, j, a in zip(actuators, jnt, act, strict=True):
-            joint = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
-            if int(model.jnt_type[j]) not in _JOINT_TYPES:
-                raise ValueError(f"joint {joint!r} must be a hinge or slide")
-            motor = (
-                model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
-                and model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
-                and model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
-                and model.actuator_gainprm[a, 0] == 1.0
-            )
-            if not motor:  # the loop writes ctrl = τ / gear, the control of a plain motor
-                raise ValueError(f"actuator {name!r} must be a <motor> (force = gear · ctrl)")
-            drives = model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
-            if not (drives and model.actuator_trnid[a, 0] == j):
-                raise ValueError(f"actuator {name!r} must drive joint {joint!r}")
-        if not isinstance(site, str):
-            raise ValueError(f"site must be a site's name (str), got {site!r}")
-        self.site_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
-        if self.site_id < 0:
-            raise ValueError(f"the model has no site {site!r}")
-        ancestors, body = set(), int(model.site_bodyid[self.site_id])
-        while body > 0:
-            ancestors.add(body)
-            body = int(model.body_parentid[body])
-        for name, j in zip(joints, jnt, strict=True):
-            if int(model.jnt_bodyid[j]) not in ancestors:  # its Jacobian column would be wrong
-                raise ValueError(f"joint {name!r} does not move site {site!r}")
-        nj = len(jnt)
+        robot = servoed_joints(model, joints, actuators, site)
+        self.site_id, self.index, self.limits = robot.site, robot.index, robot.limits
+        nj = self.index.shape[1]
         self.n = nj if self.joint_space else self.dims  # the servo's coordinates
-        self.index = np.zeros((len(INDEX), nj), dtype=np.int64)
-        self.index[INDEX.dof] = model.jnt_dofadr[jnt]
-        self.index[INDEX.qpos] = model.jnt_qposadr[jnt]
-        self.index[INDEX.actuator], self.index[INDEX.joint] = act, jnt
-        self.index[INDEX.type] = model.jnt_type[jnt]
-        limited = model.jnt_limited[jnt].astype(bool)
-        self.limits = np.zeros((len(LIMIT), nj))
-        self.limits[LIMIT.low] = np.where(limited, model.jnt_range[jnt, 0], -np.inf)
-        self.limits[LIMIT.high] = np.where(limited, model.jnt_range[jnt, 1], np.inf)
-        self.limits[LIMIT.margin] = model.jnt_margin[jnt]
-        ctrl_limited = model.actuator_ctrllimited[act].astype(bool)
         self.cfg = np.zeros((len(CFG), max(self.n, nj)))
         self.cfg[CFG.speed_thr, 0] = float(speed_limit) * (1.0 + float(speed_tolerance))
         self.cfg[CFG.power, 0] = 1.0
         self.cfg[CFG.joint_low, :nj] = self.limits[LIMIT.low]
         self.cfg[CFG.joint_high, :nj] = self.limits[LIMIT.high]
-        self.cfg[CFG.ctrl_low, :nj] = np.where(
-            ctrl_limited, model.actuator_ctrlrange[act, 0], -np.inf
-        )
-        self.cfg[CFG.ctrl_high, :nj] = np.where(
-            ctrl_limited, model.actuator_ctrlrange[act, 1], np.inf
-        )
-        self.cfg[CFG.gear, :nj] = model.actuator_gear[act, 0]
-        if np.any(self.cfg[CFG.gear, :nj] == 0):
-            raise ValueError("an actuator with gear 0 cannot deliver a torque")
+        self.cfg[CFG.ctrl_low, :nj], self.cfg[CFG.ctrl_high, :nj] = robot.ctrl_low, robot.ctrl_high
+        self.cfg[CFG.gear, :nj] = robot.gear
         self.sensor_adr = -1
         if contact_sensor is not None:
             sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, contact_sensor)

@@ -25,7 +25,6 @@ from vbpsmc_gym.layouts import (
     CFG,
     CTX,
     INDEX,
-    LIMIT,
     N_OBS,
     OBS_SLICES,
     PARAM,
@@ -33,6 +32,7 @@ from vbpsmc_gym.layouts import (
     VIOLATIONS,
     record_offsets,
 )
+from vbpsmc_gym.robot import HINGE, servoed_joints
 from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo, check_law
 
 SPACES = ("task", "joint")
@@ -634,49 +634,14 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     # ----------------------------------------------------------------------------- set-up
     def _lookup_ids(self) -> None:
         m = self.model
-        ids = []
-        for name in JOINTS:
-            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
-            if jid < 0:
-                raise ValueError(f"model has no joint {name!r}")
-            if m.jnt_type[jid] != mujoco.mjtJoint.mjJNT_HINGE:
-                raise ValueError(f"joint {name!r} must be a hinge")
-            ids.append(jid)
-        act = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in JOINTS]
-        site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, SITE)
-        if min(act) < 0 or site < 0:
-            raise ValueError(f"model needs actuators {JOINTS} and site {SITE!r}")
-        self._site_id = site
-        self._dofs = np.array([m.jnt_dofadr[j] for j in ids])
-        self._qadr = np.array([m.jnt_qposadr[j] for j in ids])
+        # The shoulder and elbow must be hinges (inverse_kinematics, the lever arms).
+        robot = servoed_joints(m, JOINTS, JOINTS, SITE, types=(HINGE,))
+        self._site_id, self._index, self._limits = robot.site, robot.index, robot.limits
+        self._dofs, self._qadr = robot.index[INDEX.dof], robot.index[INDEX.qpos]
+        self._jnt_ids = robot.index[INDEX.joint]
+        ids, site = list(self._jnt_ids), robot.site
         self._jnt_range = (m.jnt_range[ids, 0].copy(), m.jnt_range[ids, 1].copy())
-        limited = m.actuator_ctrllimited[act].astype(bool)
-        self._ctrl_range = (
-            np.where(limited, m.actuator_ctrlrange[act, 0], -np.inf),
-            np.where(limited, m.actuator_ctrlrange[act, 1], np.inf),
-        )
-        self._jnt_ids = np.array(ids)
-        # MuJoCo's limit test per joint (mj_instantiateLimit): lower, upper limit, margin.
-        limited = m.jnt_limited[ids].astype(bool)
-        self._limits = np.zeros((len(LIMIT), len(ids)))
-        self._limits[LIMIT.low] = np.where(limited, m.jnt_range[ids, 0], -np.inf)
-        self._limits[LIMIT.high] = np.where(limited, m.jnt_range[ids, 1], np.inf)
-        self._limits[LIMIT.margin] = m.jnt_margin[ids]
-        # Every joint must move the end effector (a serial chain), for ee_jacobian().
-        for jid in ids:
-            body, ancestors = m.site_bodyid[site], set()
-            while body > 0:
-                ancestors.add(body)
-                body = m.body_parentid[body]
-            if m.jnt_bodyid[jid] not in ancestors:
-                raise ValueError(f"joint {mujoco.mj_id2name(m, 3, jid)!r} does not move {SITE!r}")
-        self._index = np.zeros((len(INDEX), len(ids)), dtype=np.int64)
-        self._index[INDEX.dof], self._index[INDEX.qpos] = self._dofs, self._qadr
-        self._index[INDEX.actuator], self._index[INDEX.joint] = act, ids
-        self._index[INDEX.type] = m.jnt_type[ids]
-        self._gear = m.actuator_gear[act, 0].copy()  # torque = gear · control
-        if np.any(self._gear == 0):
-            raise ValueError(f"the motors {JOINTS} need a gear other than 0")
+        self._ctrl_range, self._gear = (robot.ctrl_low, robot.ctrl_high), robot.gear
         self._goal_mocap = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "goal")]
         obstacle = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "obstacle")
         self._obstacle_mocap = m.body_mocapid[obstacle]

@@ -1,0 +1,116 @@
+"""The servoed joints of a MuJoCo robot, looked up and checked once for the 1 kHz loop.
+
+:func:`servoed_joints` turns joint, motor and site names into the tables the compiled loop
+reads (:data:`~vbpsmc_gym.layouts.INDEX`, :data:`~vbpsmc_gym.layouts.LIMIT`, the control
+ranges and gears), refusing what the loop cannot servo. :class:`~vbpsmc_gym.shield.Shield`
+and :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv` both take their joints from here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from vbpsmc_gym.layouts import INDEX, LIMIT
+
+HINGE, SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
+
+
+class ServoedJoints(NamedTuple):
+    """The loop's view of the servoed joints (one column per joint)."""
+
+    site: int  #: the site's id
+    index: np.ndarray  #: (len(INDEX), nj) int64: dof, qpos address, actuator, joint, type
+    limits: np.ndarray  #: (len(LIMIT), nj): MuJoCo's limit test (±inf: not limited)
+    ctrl_low: np.ndarray  #: the motors' control ranges (±inf: not limited)
+    ctrl_high: np.ndarray
+    gear: np.ndarray  #: torque = gear · control
+
+
+def _ids(model: mujoco.MjModel, kind: mujoco.mjtObj, names: Sequence[str], what: str) -> list:
+    if isinstance(names, str) or not names or not all(isinstance(n, str) for n in names):
+        raise ValueError(f"{what} must be a non-empty sequence of names (str), got {names!r}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"{what} must be distinct, got {names!r}")
+    ids = [mujoco.mj_name2id(model, kind, name) for name in names]
+    missing = [name for name, i in zip(names, ids, strict=True) if i < 0]
+    if missing:
+        raise ValueError(f"the model has no {what} {missing}")
+    return ids
+
+
+def servoed_joints(
+    model: mujoco.MjModel,
+    joints: Sequence[str],
+    actuators: Sequence[str],
+    site: str,
+    types: Sequence[int] = (HINGE, SLIDE),
+) -> ServoedJoints:
+    """Look up and check the joints the loop servos, their motors and the site.
+
+    Args:
+        model: The robot's model.
+        joints: The joints' names; each of one of ``types`` (MuJoCo's ``mjtJoint``).
+        actuators: The names of the ``<motor>`` actuators driving them, one per joint.
+        site: The site whose position is servoed in task space; every joint must move it.
+        types: The joint types allowed (default: hinges and slides).
+
+    Raises:
+        ValueError: Naming what does not fit: an unknown or repeated name, a joint of another
+            type, an actuator that is not a plain motor of its joint (``force = gear · ctrl``,
+            gear not 0), or a joint that does not move the site.
+    """
+    jnt = _ids(model, mujoco.mjtObj.mjOBJ_JOINT, joints, "joints")
+    act = _ids(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuators, "actuators")
+    if len(act) != len(jnt):
+        raise ValueError(f"one actuator per joint: {len(jnt)} joints, {len(act)} actuators")
+    kinds = {HINGE: "a hinge", SLIDE: "a slide"}
+    for name, joint, j, a in zip(actuators, joints, jnt, act, strict=True):
+        if int(model.jnt_type[j]) not in types:
+            raise ValueError(f"joint {joint!r} must be {' or '.join(kinds[t] for t in types)}")
+        motor = (
+            model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
+            and model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
+            and model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
+            and model.actuator_gainprm[a, 0] == 1.0
+            and model.actuator_gear[a, 0] != 0.0
+        )
+        if not motor:  # the loop writes ctrl = τ / gear, the control of a plain motor
+            raise ValueError(f"actuator {name!r} must be a <motor> (force = gear · ctrl)")
+        drives = model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+        if not (drives and model.actuator_trnid[a, 0] == j):
+            raise ValueError(f"actuator {name!r} must drive joint {joint!r}")
+    if not isinstance(site, str):
+        raise ValueError(f"site must be a site's name (str), got {site!r}")
+    site_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
+    if site_id < 0:
+        raise ValueError(f"the model has no site {site!r}")
+    ancestors, body = set(), int(model.site_bodyid[site_id])
+    while body > 0:
+        ancestors.add(body)
+        body = int(model.body_parentid[body])
+    for joint, j in zip(joints, jnt, strict=True):
+        if int(model.jnt_bodyid[j]) not in ancestors:  # its Jacobian column would be wrong
+            raise ValueError(f"joint {joint!r} does not move site {site!r}")
+    index = np.zeros((len(INDEX), len(jnt)), dtype=np.int64)
+    index[INDEX.dof], index[INDEX.qpos] = model.jnt_dofadr[jnt], model.jnt_qposadr[jnt]
+    index[INDEX.actuator], index[INDEX.joint] = act, jnt
+    index[INDEX.type] = model.jnt_type[jnt]
+    limited = model.jnt_limited[jnt].astype(bool)
+    limits = np.zeros((len(LIMIT), len(jnt)))
+    limits[LIMIT.low] = np.where(limited, model.jnt_range[jnt, 0], -np.inf)
+    limits[LIMIT.high] = np.where(limited, model.jnt_range[jnt, 1], np.inf)
+    limits[LIMIT.margin] = model.jnt_margin[jnt]
+    ctrl_limited = model.actuator_ctrllimited[act].astype(bool)
+    ctrl = model.actuator_ctrlrange[act]
+    return ServoedJoints(
+        site=site_id,
+        index=index,
+        limits=limits,
+        ctrl_low=np.where(ctrl_limited, ctrl[:, 0], -np.inf),
+        ctrl_high=np.where(ctrl_limited, ctrl[:, 1], np.inf),
+        gear=model.actuator_gear[act, 0].copy(),
+    )
