@@ -8,13 +8,14 @@ and :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv` both take their joints from here.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
-from vbpsmc_gym.layouts import INDEX, LIMIT
+from vbpsmc_gym.layouts import CFG, CTX, INDEX, LIMIT
 
 HINGE, SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
 
@@ -114,3 +115,60 @@ def servoed_joints(
         ctrl_high=np.where(ctrl_limited, ctrl[:, 1], np.inf),
         gear=model.actuator_gear[act, 0].copy(),
     )
+
+
+def checked_power(value: float) -> float:
+    """The fault hook ``power`` (the fraction of the torque the motors deliver), checked.
+
+    Raises:
+        ValueError: Unless it lies in [0, 1].
+    """
+    value = float(value)
+    if not 0.0 <= value <= 1.0:
+        raise ValueError(f"power must be in [0, 1], got {value!r}")
+    return value
+
+
+def checked_sensor_noise(value: float) -> float:
+    """The fault hook ``sensor_noise`` (the encoders' noise, a standard deviation), checked.
+
+    Raises:
+        ValueError: Unless it is finite and ``>= 0``.
+    """
+    value = float(value)
+    if not (value >= 0.0 and math.isfinite(value)):
+        raise ValueError(f"sensor_noise must be >= 0 and finite, got {value!r}")
+    return value
+
+
+class FaultHooks:
+    """The abnormal events' hooks, ``power`` and ``sensor_noise``, where the loop reads them.
+
+    A mixin for the users of the compiled loop (:class:`~vbpsmc_gym.shield.Shield`,
+    :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv`): ``power`` lives in their float configuration
+    ``_cfg`` (:data:`~vbpsmc_gym.layouts.CFG`), the noise switch in their context row
+    ``_ctx``; the noise itself is drawn per tick into the loop's noise array.
+    """
+
+    _cfg: np.ndarray
+    _ctx: np.ndarray
+    _sensor_noise: float = 0.0
+
+    @property
+    def power(self) -> float:
+        """Fraction of the servo's torque that the motors deliver (1 normally, 0 power cut)."""
+        return float(self._cfg[CFG.power, 0])
+
+    @power.setter
+    def power(self, value: float) -> None:
+        self._cfg[CFG.power, 0] = checked_power(value)
+
+    @property
+    def sensor_noise(self) -> float:
+        """Standard deviation of the encoder noise on the measured joints [rad or m] (0: none)."""
+        return self._sensor_noise
+
+    @sensor_noise.setter
+    def sensor_noise(self, value: float) -> None:
+        self._sensor_noise = value = checked_sensor_noise(value)
+        self._ctx[CTX.noisy] = value > 0.0

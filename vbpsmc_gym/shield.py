@@ -41,7 +41,7 @@ import numpy as np
 from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs import _mjcall
 from vbpsmc_gym.layouts import CFG, CTX, INDEX, LIMIT, PARAM, STATS, VIOLATIONS, record_offsets
-from vbpsmc_gym.robot import servoed_joints
+from vbpsmc_gym.robot import FaultHooks, servoed_joints
 from vbpsmc_gym.servos import SERVOS, Servo, check_law
 
 #: MuJoCo's warnings for a diverged simulation (it then resets mjData silently).
@@ -53,7 +53,7 @@ DIVERGENCE_WARNINGS = (
 )
 
 
-class Shield:
+class Shield(FaultHooks):
     """A position servo between commands and a MuJoCo robot's motors, at every physics tick.
 
     Args:
@@ -129,13 +129,16 @@ class Shield:
         self.site_id, self.index, self.limits = robot.site, robot.index, robot.limits
         nj = self.index.shape[1]
         self.n = nj if self.joint_space else self.dims  # the servo's coordinates
-        self.cfg = np.zeros((len(CFG), max(self.n, nj)))
-        self.cfg[CFG.speed_thr, 0] = float(speed_limit) * (1.0 + float(speed_tolerance))
-        self.cfg[CFG.power, 0] = 1.0
-        self.cfg[CFG.joint_low, :nj] = self.limits[LIMIT.low]
-        self.cfg[CFG.joint_high, :nj] = self.limits[LIMIT.high]
-        self.cfg[CFG.ctrl_low, :nj], self.cfg[CFG.ctrl_high, :nj] = robot.ctrl_low, robot.ctrl_high
-        self.cfg[CFG.gear, :nj] = robot.gear
+        self._cfg = np.zeros((len(CFG), max(self.n, nj)))
+        self._cfg[CFG.speed_thr, 0] = float(speed_limit) * (1.0 + float(speed_tolerance))
+        self._cfg[CFG.power, 0] = 1.0
+        self._cfg[CFG.joint_low, :nj] = self.limits[LIMIT.low]
+        self._cfg[CFG.joint_high, :nj] = self.limits[LIMIT.high]
+        self._cfg[CFG.ctrl_low, :nj], self._cfg[CFG.ctrl_high, :nj] = (
+            robot.ctrl_low,
+            robot.ctrl_high,
+        )
+        self._cfg[CFG.gear, :nj] = robot.gear
         self.sensor_adr = -1
         if contact_sensor is not None:
             sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, contact_sensor)
@@ -216,38 +219,10 @@ class Shield:
         if np.any(~(bound > 0)):
             raise ValueError(f"force_bound must be positive, got {self._force_bound_arg!r}")
         self.servo, self.force_bound = new, bound
-        self.cfg[CFG.force_bound, : self.n] = bound
+        self._cfg[CFG.force_bound, : self.n] = bound
         if not self._needs_reset:
             new.reset(self.measure(), self._command)
         self._bind()
-
-    @property
-    def power(self) -> float:
-        """Fraction of the servo's torque that the motors deliver (1 normally, 0 power cut)."""
-        return float(self.cfg[CFG.power, 0])
-
-    @power.setter
-    def power(self, value: float) -> None:
-        value = float(value)
-        if not 0.0 <= value <= 1.0:
-            raise ValueError(f"power must be in [0, 1], got {value!r}")
-        self.cfg[CFG.power, 0] = value
-
-    @property
-    def sensor_noise(self) -> float:
-        """Standard deviation of the encoder noise on the measured joint positions (0: none).
-
-        Drawn from :attr:`rng` at every tick, one number per joint.
-        """
-        return self._sensor_noise
-
-    @sensor_noise.setter
-    def sensor_noise(self, value: float) -> None:
-        value = float(value)
-        if not (value >= 0.0 and math.isfinite(value)):
-            raise ValueError(f"sensor_noise must be >= 0 and finite, got {value!r}")
-        self._sensor_noise = value
-        self._ctx[CTX.noisy] = value > 0.0
 
     # ------------------------------------------------------------------------------- loop
     def measure(self) -> np.ndarray:
@@ -388,7 +363,7 @@ class Shield:
             "params": servo.params, "state": servo.state[0], "out": servo.out[0],
             "cmd": self._command, "p": self._p, "xpos": d.site_xpos, "xanchor": d.xanchor,
             "xaxis": d.xaxis, "qpos": d.qpos, "qvel": d.qvel, "ctrl": d.ctrl,
-            "index": self.index, "cfg": self.cfg, "stats": self.stats, "jac": self._jac,
+            "index": self.index, "cfg": self._cfg, "stats": self.stats, "jac": self._jac,
             "rec": rec, "rec_cols": self._rec_cols, "noise": self.noise,
             "sensor": d.sensordata, "warn_ids": self._warn_ids, "proxy": self.proxy,
             "counts": self.counts, "limits": self.limits, **self._unused,
@@ -403,7 +378,7 @@ class Shield:
             "cons": False, "constraint_bit": 0, "constraint_own": 0,
             "noisy": self._sensor_noise > 0.0, "warnings0": self._warning_count(),
             "n": self.n, "nj": nj, "dims": self.dims, "n_site": m.nsite, "n_jnt": m.njnt,
-            "n_q": m.nq, "n_v": m.nv, "n_u": m.nu, "cfg_width": self.cfg.shape[1],
+            "n_q": m.nq, "n_v": m.nv, "n_u": m.nu, "cfg_width": self._cfg.shape[1],
             "n_rec": rec.shape[0], "n_col": rec.shape[1], "n_sens": m.nsensordata,
             "n_warn": len(warn), "n_warn_ids": len(self._warn_ids), "n_obs": 1,
         }  # fmt: skip

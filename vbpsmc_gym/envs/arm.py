@@ -32,7 +32,7 @@ from vbpsmc_gym.layouts import (
     VIOLATIONS,
     record_offsets,
 )
-from vbpsmc_gym.robot import HINGE, servoed_joints
+from vbpsmc_gym.robot import HINGE, FaultHooks, servoed_joints
 from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo, check_law
 
 SPACES = ("task", "joint")
@@ -243,7 +243,7 @@ class ArmConfig:
             object.__setattr__(self, name, _flag(name, getattr(self, name)))
 
 
-class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
+class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
     """Reach a goal with a two-link planar arm whose position servo is PID, PSMC or VB-PSMC.
 
     ## Description
@@ -473,7 +473,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._cmd_low = (float(low[0]), float(low[1]))
         self._cmd_half = (float(high[0] - low[0]) / 2, float(high[1] - low[1]) / 2)
         self._force_bound_arg = force_bound
-        self._power, self._sensor_noise = 1.0, 0.0  # the fault hooks' values, see below
+        self._sensor_noise = 0.0  # the fault hooks (FaultHooks; power lives in _cfg)
         self._servo: Servo  # behind the servo property; step reads it directly
         self.set_servo(servo, servo_params)
 
@@ -567,21 +567,9 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self.__dict__.update(state)
         self._attach()
 
-    # Hooks for abnormal events (vbpsmc_gym.faults); reset() restores both. They are
-    # properties because the compiled step reads them from the arrays they write.
-    @property
-    def power(self) -> float:
-        """Fraction of the servo's torque that the motors deliver (1 normally, 0 power cut)."""
-        return self._power
-
-    @power.setter
-    def power(self, value: float) -> None:
-        value = float(value)
-        if not 0.0 <= value <= 1.0:
-            raise ValueError(f"power must be in [0, 1], got {value!r}")
-        self._power = value
-        self._cfg[CFG.power, 0] = value
-
+    # The hooks of the abnormal events (vbpsmc_gym.faults), power and sensor_noise, are
+    # FaultHooks' properties, which write where the compiled step reads them; reset() restores
+    # both. The reach task's weights likewise.
     @property
     def dist_weight(self) -> float:
         """Weight of the distance in the reward (``reward_dist = -dist_weight · distance``)."""
@@ -617,19 +605,6 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"{name} must be >= 0 and finite, got {value!r}")
         self._cfg[row, 0] = value = float(value)
         return value
-
-    @property
-    def sensor_noise(self) -> float:
-        """Standard deviation [rad] of the encoder noise on the measured joint angles (0: none)."""
-        return self._sensor_noise
-
-    @sensor_noise.setter
-    def sensor_noise(self, value: float) -> None:
-        value = float(value)
-        if not (value >= 0.0 and math.isfinite(value)):
-            raise ValueError(f"sensor_noise must be >= 0 and finite [rad], got {value!r}")
-        self._sensor_noise = value
-        self._ctx[CTX.noisy] = value > 0.0
 
     # ----------------------------------------------------------------------------- set-up
     def _lookup_ids(self) -> None:
@@ -729,7 +704,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._servo, self.force_bound = new, bound
         cfg = np.zeros((len(CFG), 2))
         cfg[CFG.speed_thr, 0] = self.speed_limit * (1.0 + self.speed_tolerance)
-        cfg[CFG.power, 0] = self._power
+        cfg[CFG.power, 0] = self._cfg[CFG.power, 0] if hasattr(self, "_cfg") else 1.0
         cfg[CFG.force_bound] = np.broadcast_to(self.force_bound, (2,))
         cfg[CFG.joint_low], cfg[CFG.joint_high] = self._jnt_range
         cfg[CFG.ctrl_low], cfg[CFG.ctrl_high] = self._ctrl_range
