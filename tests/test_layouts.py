@@ -227,3 +227,31 @@ def test_the_envs_arguments_are_one_checked_config() -> None:
         ArmConfig(skip_parked_collisions="yes")
     with pytest.raises(dataclasses.FrozenInstanceError):
         env.config.space = "task"
+
+
+@pytest.mark.parametrize("name", ["command_spike", "power_loss", "contact", "sensor_noise",
+                                  "command_delay"])  # fmt: skip
+def test_every_event_alone_gives_the_single_envs_numbers_in_the_vector_env(name: str) -> None:
+    from helpers import assert_same
+
+    from vbpsmc_gym.faults import WRAPPERS
+
+    assert name in WRAPPERS
+    native = gym.make_vec("VBPSMCArm-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                          faults=[name])  # fmt: skip
+    sync = gym.vector.SyncVectorEnv([lambda: apply_faults(gym.make("VBPSMCArm-v0"), [name])] * 2)
+    assert_same(native.reset(seed=11), sync.reset(seed=11))
+    rng, active = np.random.default_rng(4), False
+    for _ in range(native.unwrapped.max_episode_steps + 10):
+        actions = rng.uniform(-1, 1, (2, 2)).astype(np.float32)
+        out = native.step(actions)
+        assert_same(out, sync.step(actions))
+        active = active or bool(out[4]["faults"][name].any())
+    assert active, f"{name} never happened"
+
+
+def test_the_built_in_events_are_the_registry() -> None:
+    from vbpsmc_gym.faults import WRAPPERS
+
+    assert list(WRAPPERS) == ["command_spike", "power_loss", "contact", "sensor_noise",
+                              "command_delay"]  # fmt: skip
