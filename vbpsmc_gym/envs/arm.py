@@ -339,7 +339,10 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
       force on the obstacle, from the model's contact sensor).
     - ``render_mode``: ``"rgb_array"`` (headless with ``MUJOCO_GL=egl``; a ``RuntimeError``
       saying so where MuJoCo has no OpenGL context) or ``"human"`` (MuJoCo's viewer;
-      ``RuntimeError`` without a display, see :func:`vbpsmc_gym.has_display`);
+      ``RuntimeError`` without a display, see :func:`vbpsmc_gym.has_display`, so Gymnasium's
+      ``check_env`` needs ``skip_render_check=True`` on a headless machine; with ``mujoco``
+      imported before ``vbpsmc_gym``, ``MUJOCO_GL`` unset and no display, the import warns and
+      ``render()`` raises, saying to set ``MUJOCO_GL=egl`` first);
       ``width``/``height`` of the frames [pixels] (ints, 480 x 480 by default, at most the
       model's offscreen framebuffer, ``<visual><global offwidth/offheight>``: 640 x 480).
     - ``model_file``: path of an alternative MJCF model with the same names. Where its
