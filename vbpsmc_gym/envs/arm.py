@@ -345,7 +345,9 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
       ``render()`` raises, saying to set ``MUJOCO_GL=egl`` first);
       ``width``/``height`` of the frames [pixels] (ints, 480 x 480 by default, at most the
       model's offscreen framebuffer, ``<visual><global offwidth/offheight>``: 640 x 480).
-    - ``model_file``: path of an alternative MJCF model with the same names. Where its
+    - ``model_file``: path of an alternative MJCF model with the same names (the hinges
+      ``shoulder`` and ``elbow``, each driven by a ``<motor>`` of its own name, any gear; the
+      site, the goal, the obstacle and its contact sensor; else ``ValueError``). Where its
       ``<size>`` makes MuJoCo's arena smaller than MuJoCo would size it (``memory``,
       ``nstack``, ``njmax``, ``nconmax``), the env warns (``RuntimeWarning``) and steps its
       1 kHz loop in Python, about 2.7x slower (``PythonLoopWarning``; likewise for an
