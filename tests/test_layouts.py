@@ -255,3 +255,25 @@ def test_the_built_in_events_are_the_registry() -> None:
 
     assert list(WRAPPERS) == ["command_spike", "power_loss", "contact", "sensor_noise",
                               "command_delay"]  # fmt: skip
+
+
+def test_use_buffers_puts_the_step_in_rows_of_a_batch() -> None:
+    from vbpsmc_gym.envs.arm import VBPSMCArmEnv
+
+    env, twin = VBPSMCArmEnv(), VBPSMCArmEnv()
+    stats = np.zeros((3, len(layouts.STATS)))
+    obs = np.zeros((3, twin._obs.shape[0]))
+    env.use_buffers(stats=stats[1], obs=obs[1])
+    a, b = env.reset(seed=0), twin.reset(seed=0)
+    np.testing.assert_array_equal(a[0], b[0])
+    action = np.array([0.5, -0.5], np.float32)
+    out, ref = env.step(action), twin.step(action)
+    np.testing.assert_array_equal(obs[1], ref[0])  # the step wrote into the batch's row
+    assert stats[1, layouts.STATS.dist] == ref[4]["distance"] and not stats[0].any()
+    np.testing.assert_array_equal(out[0], ref[0])
+    with pytest.raises(ValueError, match="unknown buffers"):
+        env.use_buffers(goals=np.zeros(2))
+    with pytest.raises(ValueError, match="shape"):
+        env.use_buffers(stats=np.zeros(3))
+    with pytest.raises(ValueError, match="C-contiguous"):
+        env.use_buffers(obs=obs[:, 0])

@@ -526,6 +526,45 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
         self._warnings0 = 0  # MuJoCo's divergence warnings at reset
         self._attach()
 
+    # The arrays that use_buffers() may replace, by its keyword, and the env's attribute.
+    _BUFFERS: ClassVar[dict[str, str]] = {
+        "context": "_ctx", "stats": "_stats", "counts": "_counts", "obs": "_obs",
+        "command": "_command", "proxy": "_proxy", "goal": "_goal", "action": "_action",
+        "act_in": "_act_in", "noise": "_noise",
+    }  # fmt: skip
+
+    def use_buffers(self, **buffers: np.ndarray) -> None:
+        """Keep the step's arrays in ``buffers`` instead of the env's own (e.g. rows of a batch).
+
+        For a vector env that owns batched arrays of which each arm's are views: ``context``
+        (the compiled step's row), ``stats``, ``counts``, ``obs``, ``command``, ``proxy``,
+        ``goal``, ``action``, ``act_in`` (the policy's raw action) and ``noise``. Each takes
+        the current values and must have the shape and dtype of the array it replaces and be
+        C-contiguous; the step is bound to them at once. The caller keeps them alive.
+
+        Raises:
+            ValueError: For an unknown name, or an array of another shape, dtype or layout.
+        """
+        unknown = sorted(set(buffers) - set(self._BUFFERS))
+        if unknown:
+            raise ValueError(f"unknown buffers {unknown}; valid: {list(self._BUFFERS)}")
+        for name, array in buffers.items():
+            own = getattr(self, self._BUFFERS[name])
+            if not (
+                isinstance(array, np.ndarray)
+                and array.shape == own.shape
+                and array.dtype == own.dtype
+                and array.flags.c_contiguous
+            ):
+                raise ValueError(
+                    f"buffer {name!r} must be a C-contiguous {own.dtype} array of shape "
+                    f"{own.shape}, got {array!r}"
+                )
+        for name, array in buffers.items():
+            array[...] = getattr(self, self._BUFFERS[name])
+            setattr(self, self._BUFFERS[name], array)
+        self._bind()
+
     # Attributes that point into MjData's memory (or hold addresses, or a renderer): not
     # copied or pickled, but derived again from the copy's own arrays (_attach).
     _DERIVED = ("_views", "_warning_number", "_sensordata", "_obstacle_pos", "_viewed", "_ctx",

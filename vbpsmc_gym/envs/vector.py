@@ -344,11 +344,12 @@ class VBPSMCArmVectorEnv(VectorEnv):
         self._act_in = np.zeros((n, 2))
         self._table = np.zeros((n, len(CTX)), dtype=np.int64)
         for i, env in enumerate(self.envs):
-            env._stats, env._obs, env._command = self._stats[i], self._obs[i], self._cmd[i]
-            env._counts = self._counts[i]
-            env._action, env._goal, env._proxy = self._act[i], self._goal[i], self._proxy[i]
-            env._act_in, env._noise, env._ctx = self._act_in[i], self._noise[i], self._table[i]
-            env._bind()
+            env.use_buffers(
+                context=self._table[i], stats=self._stats[i], counts=self._counts[i],
+                obs=self._obs[i], command=self._cmd[i], proxy=self._proxy[i],
+                goal=self._goal[i], action=self._act[i], act_in=self._act_in[i],
+                noise=self._noise[i],
+            )  # fmt: skip
         # Up to one loop over the arms per thread of numba's pool (numba.set_num_threads may
         # lower the threads at run time: a thread then runs several loops, the first takes all);
         # 1: the serial loop.
