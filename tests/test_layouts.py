@@ -144,10 +144,12 @@ def test_an_env_pickled_before_the_named_layouts_unpickles() -> None:
                                                         CFG.ctrl_high, CFG.cmd_low,
                                                         CFG.cmd_half))])  # fmt: skip
     index = state.pop("_index")
-    state["_idx"] = np.concatenate([[env._site_id], index.ravel()])
+    state["_idx"] = np.concatenate([[env._site_id], index[:4].ravel()])  # no type row then
     del state["_rec_cols"]
-    for name in ("dist_weight", "action_rate_weight", "goal_tolerance"):
-        state[name] = state.pop("_" + name)
+    weights = {"dist_weight": CFG.dist_weight, "action_rate_weight": CFG.rate_weight,
+               "goal_tolerance": CFG.goal_tol}  # fmt: skip
+    for name, row in weights.items():
+        state[name] = float(cfg[row, 0])
     state["_stats"] = state["_stats"][: STATS.dist + 1].copy()
     old = VBPSMCArmEnv.__new__(VBPSMCArmEnv)
     old.__setstate__(state)

@@ -79,6 +79,20 @@ def _real(name: str, value: Any) -> float:
     return float(value)
 
 
+def _bounded(name: str, value: Any, positive: bool) -> float:
+    """``value`` as a float, finite and ``> 0`` (``positive``) or ``>= 0``; else an error naming it.
+
+    Raises:
+        TypeError: Unless it is a real number.
+        ValueError: Out of range.
+    """
+    number = _real(name, value)
+    if not (math.isfinite(number) and (number > 0 if positive else number >= 0)):
+        kind = "positive" if positive else ">= 0"
+        raise ValueError(f"{name} must be {kind} and finite, got {value!r}")
+    return number
+
+
 def _flag(name: str, value: Any) -> bool:
     """``value`` as a bool; ``TypeError`` naming the argument unless it is a bool, 0 or 1."""
     # bool("no") would be True; 0 and 1 are a common spelling of a switch.
@@ -136,8 +150,6 @@ def _named_layouts(state: dict[str, Any]) -> dict[str, Any]:
     if "_fcfg" not in state:
         return state
     state = dict(state)
-    for name in ("dist_weight", "action_rate_weight", "goal_tolerance"):
-        state["_" + name] = state.pop(name)
     flat, nj = state.pop("_fcfg"), len(JOINTS)
     cfg = np.zeros((len(CFG), 2))
     cfg[CFG.speed_thr, 0], cfg[CFG.power, 0] = flat[0], flat[1]
@@ -146,9 +158,9 @@ def _named_layouts(state: dict[str, Any]) -> dict[str, Any]:
     for k, row in enumerate(rows):
         cfg[row] = flat[2 + 2 * k : 4 + 2 * k]
     cfg[CFG.gear] = 1.0  # the env ignored the gear then: control = torque
-    cfg[CFG.dist_weight, 0] = state["_dist_weight"]
-    cfg[CFG.rate_weight, 0] = state["_action_rate_weight"]
-    cfg[CFG.goal_tol, 0] = state["_goal_tolerance"]
+    cfg[CFG.dist_weight, 0] = state.pop("dist_weight")
+    cfg[CFG.rate_weight, 0] = state.pop("action_rate_weight")
+    cfg[CFG.goal_tol, 0] = state.pop("goal_tolerance")
     state["_cfg"] = cfg
     idx = state.pop("_idx")
     index = np.zeros((len(INDEX), nj), dtype=np.int64)
@@ -183,6 +195,26 @@ def _check_servo_T(servo: Servo, timestep: float) -> None:
     """Raise ``ValueError`` unless the servo's sampling period is the model's timestep."""
     if not math.isclose(servo.config.T, timestep, rel_tol=1e-12):
         raise ValueError(f"servo T={servo.config.T} must equal the model timestep {timestep}")
+
+
+class _TaskTerm:
+    """A number of the reach task, kept where the compiled step reads it (``_cfg[row, 0]``).
+
+    The step computes the reward, cost and success from it (``_kernels.reach_terms``); set,
+    it is checked as the env's argument of the same name is.
+    """
+
+    def __init__(self, row: int, positive: bool, doc: str) -> None:
+        self.row, self.positive, self.__doc__ = row, positive, doc
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, env: Any, owner: type | None = None) -> Any:
+        return self if env is None else float(env._cfg[self.row, 0])
+
+    def __set__(self, env: Any, value: float) -> None:
+        env._cfg[self.row, 0] = _bounded(self.name, value, self.positive)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -224,14 +256,10 @@ class ArmConfig:
                 f"render_mode must be one of {list(RENDER_MODES)} or None, got {self.render_mode!r}"
             )
         for name in ("speed_limit", "goal_tolerance", "control_dt"):
-            value = getattr(self, name)
-            if not (math.isfinite(_real(name, value)) and value > 0):
-                raise ValueError(f"{name} must be positive and finite, got {value!r}")
+            _bounded(name, getattr(self, name), positive=True)
         # The reward subtracts both weights: a negative one would reward what it should cost.
         for name in ("speed_tolerance", "dist_weight", "action_rate_weight", "reset_noise_scale"):
-            value = getattr(self, name)
-            if not (math.isfinite(_real(name, value)) and value >= 0):
-                raise ValueError(f"{name} must be >= 0 and finite, got {value!r}")
+            _bounded(name, getattr(self, name), positive=False)
         for name in ("width", "height"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Integral):
@@ -429,11 +457,6 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
         self.joint_space = space == "joint"
         self.speed_limit = float(speed_limit)
         self.speed_tolerance = float(speed_tolerance)
-        # The reach task's weights and tolerance live in the compiled step's configuration
-        # (the properties below), where the step computes its reward, cost and success.
-        self._goal_tolerance = float(goal_tolerance)
-        self._dist_weight = float(dist_weight)
-        self._action_rate_weight = float(action_rate_weight)
         self.reset_noise_scale = float(reset_noise_scale)
         self.record_substeps = config.record_substeps
         self.render_mode = render_mode
@@ -613,42 +636,18 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
 
     # The hooks of the abnormal events (vbpsmc_gym.faults), power and sensor_noise, are
     # FaultHooks' properties, which write where the compiled step reads them; reset() restores
-    # both. The reach task's weights likewise.
-    @property
-    def dist_weight(self) -> float:
-        """Weight of the distance in the reward (``reward_dist = -dist_weight · distance``)."""
-        return self._dist_weight
-
-    @dist_weight.setter
-    def dist_weight(self, value: float) -> None:
-        self._dist_weight = self._set_task_term("dist_weight", value, CFG.dist_weight)
-
-    @property
-    def action_rate_weight(self) -> float:
-        """Weight of the action's rate in the reward (``-action_rate_weight · |Δa|²``)."""
-        return self._action_rate_weight
-
-    @action_rate_weight.setter
-    def action_rate_weight(self, value: float) -> None:
-        self._action_rate_weight = self._set_task_term("action_rate_weight", value, CFG.rate_weight)
-
-    @property
-    def goal_tolerance(self) -> float:
-        """Distance to the goal [m] below which a step counts as a success."""
-        return self._goal_tolerance
-
-    @goal_tolerance.setter
-    def goal_tolerance(self, value: float) -> None:
-        if not (math.isfinite(_real("goal_tolerance", value)) and value > 0):
-            raise ValueError(f"goal_tolerance must be positive and finite, got {value!r}")
-        self._goal_tolerance = self._set_task_term("goal_tolerance", value, CFG.goal_tol)
-
-    def _set_task_term(self, name: str, value: float, row: int) -> float:
-        """``value`` checked (finite, ``>= 0``) and written into the step's configuration."""
-        if not (math.isfinite(_real(name, value)) and value >= 0):
-            raise ValueError(f"{name} must be >= 0 and finite, got {value!r}")
-        self._cfg[row, 0] = value = float(value)
-        return value
+    # both. The reach task's numbers likewise:
+    dist_weight = _TaskTerm(
+        CFG.dist_weight,
+        False,
+        "Weight of the distance in the reward (``-dist_weight · distance``).",
+    )
+    action_rate_weight = _TaskTerm(
+        CFG.rate_weight, False, "Weight of the action's rate in the reward (``-w · |Δa|²``)."
+    )
+    goal_tolerance = _TaskTerm(
+        CFG.goal_tol, True, "Distance to the goal [m] below which a step counts as a success."
+    )
 
     # ----------------------------------------------------------------------------- set-up
     def _lookup_ids(self) -> None:
@@ -748,17 +747,25 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
         self._servo, self.force_bound = new, bound
         cfg = np.zeros((len(CFG), 2))
         cfg[CFG.speed_thr, 0] = self.speed_limit * (1.0 + self.speed_tolerance)
-        cfg[CFG.power, 0] = self._cfg[CFG.power, 0] if hasattr(self, "_cfg") else 1.0
+        # The fault hook's and the reach task's numbers carry over from the servo before (at
+        # creation: the arguments).
+        old = getattr(self, "_cfg", None)
+        if old is None:
+            config = self.config
+            cfg[CFG.power, 0] = 1.0
+            cfg[CFG.dist_weight, 0], cfg[CFG.rate_weight, 0] = (
+                config.dist_weight,
+                config.action_rate_weight,
+            )
+            cfg[CFG.goal_tol, 0] = config.goal_tolerance
+        else:
+            for row in (CFG.power, CFG.dist_weight, CFG.rate_weight, CFG.goal_tol):
+                cfg[row, 0] = old[row, 0]
         cfg[CFG.force_bound] = np.broadcast_to(self.force_bound, (2,))
         cfg[CFG.joint_low], cfg[CFG.joint_high] = self._jnt_range
         cfg[CFG.ctrl_low], cfg[CFG.ctrl_high] = self._ctrl_range
         cfg[CFG.gear] = self._gear
         cfg[CFG.cmd_low], cfg[CFG.cmd_half] = self._cmd_low, self._cmd_half  # the action map
-        cfg[CFG.dist_weight, 0], cfg[CFG.rate_weight, 0] = (
-            self._dist_weight,
-            self._action_rate_weight,
-        )
-        cfg[CFG.goal_tol, 0] = self._goal_tolerance
         self._cfg = cfg
         if not getattr(self, "_needs_reset", True):
             new.reset(self._measure(), self._command)
