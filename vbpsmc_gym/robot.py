@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
@@ -18,6 +18,13 @@ import numpy as np
 from vbpsmc_gym.layouts import CFG, CTX, INDEX, LIMIT
 
 HINGE, SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
+#: MuJoCo's warnings for a diverged simulation (it then resets mjData silently).
+DIVERGENCE_WARNINGS = (
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+    int(mujoco.mjtWarning.mjWARN_BADCTRL),
+)
 
 
 class ServoedJoints(NamedTuple):
@@ -115,6 +122,32 @@ def servoed_joints(
         ctrl_high=np.where(ctrl_limited, ctrl[:, 1], np.inf),
         gear=model.actuator_gear[act, 0].copy(),
     )
+
+
+def contact_sensor_address(model: mujoco.MjModel, name: str) -> int:
+    """Where the contact sensor ``name`` writes ``found`` and the net force in ``sensordata``.
+
+    Raises:
+        ValueError: Unless the model has a contact sensor of that name with those 4 numbers
+            (``data="found force"``), which the loop reads.
+    """
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
+    if (
+        sid < 0
+        or model.sensor_type[sid] != mujoco.mjtSensor.mjSENS_CONTACT
+        or (model.sensor_dim[sid] < 4)
+    ):
+        raise ValueError(
+            f"the model has no contact sensor {name!r} reporting found and the net force "
+            "(data='found force', 4 numbers)"
+        )
+    return int(model.sensor_adr[sid])
+
+
+def check_servo_period(servo: Any, timestep: float) -> None:
+    """Raise ``ValueError`` unless the servo's sampling period ``T`` is the model's timestep."""
+    if not math.isclose(servo.config.T, timestep, rel_tol=1e-12):
+        raise ValueError(f"servo T={servo.config.T} must equal the model timestep {timestep}")
 
 
 def checked_power(value: float) -> float:

@@ -41,16 +41,14 @@ import numpy as np
 from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs import _mjcall
 from vbpsmc_gym.layouts import CFG, CTX, INDEX, LIMIT, PARAM, STATS, VIOLATIONS, record_offsets
-from vbpsmc_gym.robot import FaultHooks, servoed_joints
-from vbpsmc_gym.servos import SERVOS, Servo, check_law
-
-#: MuJoCo's warnings for a diverged simulation (it then resets mjData silently).
-DIVERGENCE_WARNINGS = (
-    int(mujoco.mjtWarning.mjWARN_BADQPOS),
-    int(mujoco.mjtWarning.mjWARN_BADQVEL),
-    int(mujoco.mjtWarning.mjWARN_BADQACC),
-    int(mujoco.mjtWarning.mjWARN_BADCTRL),
+from vbpsmc_gym.robot import (
+    DIVERGENCE_WARNINGS,
+    FaultHooks,
+    check_servo_period,
+    contact_sensor_address,
+    servoed_joints,
 )
+from vbpsmc_gym.servos import SERVOS, Servo, check_law
 
 
 class Shield(FaultHooks):
@@ -141,17 +139,7 @@ class Shield(FaultHooks):
         self._cfg[CFG.gear, :nj] = robot.gear
         self.sensor_adr = -1
         if contact_sensor is not None:
-            sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, contact_sensor)
-            if (
-                sid < 0
-                or model.sensor_type[sid] != mujoco.mjtSensor.mjSENS_CONTACT
-                or model.sensor_dim[sid] < 4
-            ):
-                raise ValueError(
-                    f"the model has no contact sensor {contact_sensor!r} reporting found and "
-                    "the net force (data='found force', 4 numbers)"
-                )
-            self.sensor_adr = int(model.sensor_adr[sid])
+            self.sensor_adr = contact_sensor_address(model, contact_sensor)
         # The loop's own arrays, and the task's (unused here: has_task is off).
         self._command = np.zeros(self.n)
         self.proxy = np.zeros(self.n)
@@ -198,10 +186,7 @@ class Shield(FaultHooks):
         else:
             raise ValueError(f"servo must be one of {list(SERVOS)} or a Servo, got {servo!r}")
         check_law(new)
-        if not math.isclose(new.config.T, self.model.opt.timestep, rel_tol=1e-12):
-            raise ValueError(
-                f"servo T={new.config.T} must equal the model timestep {self.model.opt.timestep}"
-            )
+        check_servo_period(new, self.model.opt.timestep)
         if new.config.n not in (None, self.n):
             raise ValueError(
                 f"servo gains are for {new.config.n} coordinates; the shield has {self.n}"
@@ -354,34 +339,24 @@ class Shield(FaultHooks):
 
     def _bind(self) -> None:
         """Write the loop's context row (see :data:`vbpsmc_gym.layouts.CTX`)."""
-        m, d, servo = self.model, self.data, self.servo
         rec = self._rec if self.record_substeps else self._no_rec
-        warn = d.warning.number
-        self._views = (d.site_xpos, d.xanchor, d.xaxis, d.qpos, d.qvel, d.ctrl, d.sensordata,
-                       warn)  # fmt: skip
-        arrays = {
-            "params": servo.params, "state": servo.state[0], "out": servo.out[0],
-            "cmd": self._command, "p": self._p, "xpos": d.site_xpos, "xanchor": d.xanchor,
-            "xaxis": d.xaxis, "qpos": d.qpos, "qvel": d.qvel, "ctrl": d.ctrl,
-            "index": self.index, "cfg": self._cfg, "stats": self.stats, "jac": self._jac,
-            "rec": rec, "rec_cols": self._rec_cols, "noise": self.noise,
-            "sensor": d.sensordata, "warn_ids": self._warn_ids, "proxy": self.proxy,
+        arrays, values = kern.loop_columns(self.model, self.data, self.servo)
+        arrays.update({
+            "cmd": self._command, "p": self._p, "index": self.index, "cfg": self._cfg,
+            "stats": self.stats, "jac": self._jac, "rec": rec, "rec_cols": self._rec_cols,
+            "noise": self.noise, "warn_ids": self._warn_ids, "proxy": self.proxy,
             "counts": self.counts, "limits": self.limits, **self._unused,
-        }  # fmt: skip
-        nj = self.index.shape[1]
-        values = {
-            "warn": warn.ctypes.data, "fn_step1": _mjcall.STEP1, "fn_step2": _mjcall.STEP2,
-            "model": m._address, "data": d._address, "n_sub": self.n_substeps,
-            "law": servo.law, "axis": servo.axis_norm, "joint_space": self.joint_space,
+        })  # fmt: skip
+        values.update({
+            "n_sub": self.n_substeps, "joint_space": self.joint_space,
             "record": self.record_substeps, "site": self.site_id, "has_task": False,
             "sensor_adr": self.sensor_adr, "flags": 0, "contact_bit": 0, "contact_own": 0,
             "cons": False, "constraint_bit": 0, "constraint_own": 0,
             "noisy": self._sensor_noise > 0.0, "warnings0": self._warning_count(),
-            "n": self.n, "nj": nj, "dims": self.dims, "n_site": m.nsite, "n_jnt": m.njnt,
-            "n_q": m.nq, "n_v": m.nv, "n_u": m.nu, "cfg_width": self._cfg.shape[1],
-            "n_rec": rec.shape[0], "n_col": rec.shape[1], "n_sens": m.nsensordata,
-            "n_warn": len(warn), "n_warn_ids": len(self._warn_ids), "n_obs": 1,
-        }  # fmt: skip
+            "n": self.n, "nj": self.index.shape[1], "dims": self.dims,
+            "cfg_width": self._cfg.shape[1], "n_rec": rec.shape[0], "n_col": rec.shape[1],
+            "n_warn_ids": len(self._warn_ids), "n_obs": 1,
+        })  # fmt: skip
         self._held = kern.write_row(self._ctx, self._held, arrays, values)
         self._bound = self._binding()
 

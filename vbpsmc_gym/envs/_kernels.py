@@ -30,6 +30,7 @@ from numba import carray, njit, types
 from numba.extending import intrinsic
 
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
+from vbpsmc_gym.envs import _mjcall
 from vbpsmc_gym.envs._mjcall import call_model_data
 from vbpsmc_gym.layouts import (
     CFG,
@@ -507,6 +508,32 @@ def write_row(
     for name, value in values.items():
         c[getattr(CTX, name)] = value
     return held
+
+
+def loop_columns(model: Any, data: Any, servo: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The context row's columns that every user of the loop fills alike.
+
+    MuJoCo's (its step functions, structs, arrays and their sizes) and the servo's (its
+    arrays, law and norm), as :func:`write_row`'s ``arrays`` and ``values``.
+
+    Raises:
+        RuntimeError: For a MuJoCo whose ``mjData.warning`` has another layout.
+    """
+    warn = data.warning.number
+    if warn.dtype != np.int32 or warn.strides != (8,):  # pragma: no cover - other MuJoCo
+        raise RuntimeError("unexpected layout of mjData.warning")
+    arrays = {
+        "params": servo.params, "state": servo.state[0], "out": servo.out[0],
+        "xpos": data.site_xpos, "xanchor": data.xanchor, "xaxis": data.xaxis,
+        "qpos": data.qpos, "qvel": data.qvel, "ctrl": data.ctrl, "sensor": data.sensordata,
+    }  # fmt: skip
+    values = {
+        "warn": warn.ctypes.data, "fn_step1": _mjcall.STEP1, "fn_step2": _mjcall.STEP2,
+        "model": model._address, "data": data._address, "law": servo.law,
+        "axis": servo.axis_norm, "n_site": model.nsite, "n_jnt": model.njnt, "n_q": model.nq,
+        "n_v": model.nv, "n_u": model.nu, "n_sens": model.nsensordata, "n_warn": len(warn),
+    }  # fmt: skip
+    return arrays, values
 
 
 def python_loop(model: Any, data: Any, c: np.ndarray, n_substeps: int) -> None:

@@ -32,7 +32,14 @@ from vbpsmc_gym.layouts import (
     VIOLATIONS,
     record_offsets,
 )
-from vbpsmc_gym.robot import HINGE, FaultHooks, servoed_joints
+from vbpsmc_gym.robot import (
+    DIVERGENCE_WARNINGS,
+    HINGE,
+    FaultHooks,
+    check_servo_period,
+    contact_sensor_address,
+    servoed_joints,
+)
 from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo, check_law
 
 SPACES = ("task", "joint")
@@ -49,13 +56,6 @@ TASK_WORKSPACE = (np.array([-0.25, 0.25]), np.array([0.25, 0.50]))
 JOINT_MARGIN = 0.05
 # The keys ``reset(options=...)`` reads; any other key raises (a misspelt one would be ignored).
 RESET_OPTIONS = ("goal", "qpos", "ee_pos")
-# MuJoCo's warnings for a diverged simulation (it then resets mjData silently).
-_WARNINGS = [
-    int(mujoco.mjtWarning.mjWARN_BADQPOS),
-    int(mujoco.mjtWarning.mjWARN_BADQVEL),
-    int(mujoco.mjtWarning.mjWARN_BADQACC),
-    int(mujoco.mjtWarning.mjWARN_BADCTRL),
-]
 
 
 def _check_display() -> None:
@@ -189,12 +189,6 @@ _STEP_STATS = operator.itemgetter(
 # step() unpacks the counts in this order.
 if tuple(VIOLATIONS) != ("speed", "force", "joint_limit", "contact", "invalid_action"):
     raise ImportError("VBPSMCArmEnv.step spells out the violations in another order")
-
-
-def _check_servo_T(servo: Servo, timestep: float) -> None:
-    """Raise ``ValueError`` unless the servo's sampling period is the model's timestep."""
-    if not math.isclose(servo.config.T, timestep, rel_tol=1e-12):
-        raise ValueError(f"servo T={servo.config.T} must equal the model timestep {timestep}")
 
 
 class _TaskTerm:
@@ -516,7 +510,7 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
                 low[cols], high[cols] = -bounds[name], bounds[name]
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
 
-        self._warning_ids = np.array(_WARNINGS, dtype=np.int64)
+        self._warning_ids = np.array(DIVERGENCE_WARNINGS, dtype=np.int64)
         # One compiled call per env step runs all the ticks (see _mjcall); the Python-level
         # loop remains for a MuJoCo whose C library cannot be located, and for a model whose
         # arena MuJoCo could exhaust: its out-of-memory error would end the process inside
@@ -590,7 +584,7 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
 
     # Attributes that point into MjData's memory (or hold addresses, or a renderer): not
     # copied or pickled, but derived again from the copy's own arrays (_attach).
-    _DERIVED = ("_views", "_warning_number", "_sensordata", "_obstacle_pos", "_viewed", "_ctx",
+    _DERIVED = ("_warning_number", "_obstacle_pos", "_viewed", "_ctx",
                 "_bound", "_held", "_obs_ee", "_renderer", "_viewer", "_opt")  # fmt: skip
 
     def _attach(self) -> None:
@@ -609,12 +603,10 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
             self._bind()
 
     def _attach_views(self) -> None:
-        # Views into MjData's memory, fixed for the data's life: fetching them anew every tick
-        # would cost more than the servo law.
+        # Views into MjData's memory, fixed for the data's life: the warning counters (read by
+        # every step of the Python loop) and the obstacle's position (bound into the row).
         d = self.data
-        self._views = (d.site_xpos, d.xanchor, d.xaxis, d.qpos, d.qvel, d.ctrl)
         self._warning_number = d.warning.number
-        self._sensordata = d.sensordata
         self._obstacle_pos = d.mocap_pos[self._obstacle_mocap]
         self._viewed = d
 
@@ -665,10 +657,7 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
         self._obstacle_mocap = m.body_mocapid[obstacle]
         self._obstacle_home = m.body_pos[obstacle].copy()
         self._obstacle_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "obstacle")
-        sensor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "obstacle_contact")
-        if sensor < 0 or m.sensor_type[sensor] != mujoco.mjtSensor.mjSENS_CONTACT:
-            raise ValueError("model needs the contact sensor 'obstacle_contact' (found force)")
-        self._sensor_adr = int(m.sensor_adr[sensor])
+        self._sensor_adr = contact_sensor_address(m, "obstacle_contact")
         self._home_key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
         # Longest lever arm of each joint about the end effector, for the joint-space defaults:
         # shoulder-to-tip distance at the most stretched elbow angle, and the forearm length.
@@ -739,7 +728,7 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
                 f"servo must be one of {list(SERVOS)} or a Servo instance, got {servo!r}"
             )
         check_law(new)
-        _check_servo_T(new, self.model.opt.timestep)
+        check_servo_period(new, self.model.opt.timestep)
         if new.config.n not in (None, 2):
             raise ValueError(f"servo gains are for {new.config.n} coordinates; the arm has 2")
         new.reset(np.zeros(2))  # allocate; the real reset happens below or in reset()
@@ -847,7 +836,7 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
                 f"(the servo's T, {self.n_substeps} substeps per step of {self.dt} s); make a "
                 "new env for another timestep"
             )
-        _check_servo_T(self._servo, timestep)
+        check_servo_period(self._servo, timestep)
 
     def _bind(self) -> None:
         """Write the addresses, scalars and shapes of this env's step into its context row.
@@ -866,27 +855,20 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
         if d is not self._viewed:  # data was replaced: view the new one
             self._attach_views()
         rec = self._rec if self.record_substeps else self._no_rec
-        xpos, xanchor, xaxis, qpos, qvel, ctrl = self._views
         space = self.observation_space
-        warn = self._warning_number
-        if warn.dtype != np.int32 or warn.strides != (8,):  # pragma: no cover - other MuJoCo
-            raise RuntimeError("unexpected layout of mjData.warning")
-        arrays = {
-            "params": servo.params, "state": servo.state[0], "out": servo.out[0],
-            "cmd": self._command, "p": self._p, "xpos": xpos, "xanchor": xanchor,
-            "xaxis": xaxis, "qpos": qpos, "qvel": qvel, "ctrl": ctrl, "index": self._index,
-            "cfg": self._cfg, "stats": self._stats, "jac": self._jacp, "rec": rec,
-            "rec_cols": self._rec_cols, "noise": self._noise, "sensor": self._sensordata,
-            "warn_ids": self._warning_ids, "goal": self._goal, "action": self._action,
-            "act_in": self._act_in, "obs_low": space.low, "obs_high": space.high,
-            "obs": self._obs, "proxy": self._proxy, "counts": self._counts,
-            "mocap": self._obstacle_pos, "home": self._obstacle_home, "limits": self._limits,
-        }  # fmt: skip
+        arrays, values = kern.loop_columns(m, d, servo)
+        arrays.update({
+            "cmd": self._command, "p": self._p, "index": self._index, "cfg": self._cfg,
+            "stats": self._stats, "jac": self._jacp, "rec": rec, "rec_cols": self._rec_cols,
+            "noise": self._noise, "warn_ids": self._warning_ids, "goal": self._goal,
+            "action": self._action, "act_in": self._act_in, "obs_low": space.low,
+            "obs_high": space.high, "obs": self._obs, "proxy": self._proxy,
+            "counts": self._counts, "mocap": self._obstacle_pos, "home": self._obstacle_home,
+            "limits": self._limits,
+        })  # fmt: skip
         flags = self._flags_address() if self._skip_parked else 0
-        values = {
-            "warn": warn.ctypes.data, "fn_step1": _mjcall.STEP1, "fn_step2": _mjcall.STEP2,
-            "model": m._address, "data": d._address, "n_sub": self.n_substeps,
-            "law": servo.law, "axis": servo.axis_norm, "joint_space": self.joint_space,
+        values.update({
+            "n_sub": self.n_substeps, "joint_space": self.joint_space,
             "record": self.record_substeps, "site": self._site_id,
             "sensor_adr": self._sensor_adr, "flags": flags,
             "contact_bit": self._contact_bit, "contact_own": self._contact_own,
@@ -894,12 +876,10 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
             "constraint_bit": self._constraint_bit, "constraint_own": self._constraint_own,
             "noisy": self._sensor_noise > 0.0, "warnings0": self._warnings0, "has_task": True,
             # the arrays' sizes
-            "n": 2, "nj": len(JOINTS), "dims": self._jacp.shape[0], "n_site": m.nsite,
-            "n_jnt": m.njnt, "n_q": m.nq, "n_v": m.nv, "n_u": m.nu,
+            "n": 2, "nj": len(JOINTS), "dims": self._jacp.shape[0],
             "cfg_width": self._cfg.shape[1], "n_rec": rec.shape[0], "n_col": rec.shape[1],
-            "n_sens": m.nsensordata, "n_warn": len(warn),
             "n_warn_ids": len(self._warning_ids), "n_obs": len(self._obs),
-        }  # fmt: skip
+        })  # fmt: skip
         self._held = kern.write_row(c, self._held, arrays, values)
         self._bound = self._binding()
         self._obs_ee = self._obs[OBS_SLICES["ee_pos"]]
@@ -951,7 +931,7 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
         self.python_loop_reason = reason
         self._fused = reason is None
 
-    def _warning_count(self, ids: Sequence[int] = _WARNINGS) -> int:
+    def _warning_count(self, ids: Sequence[int] = DIVERGENCE_WARNINGS) -> int:
         """How often MuJoCo has raised the warnings ``ids`` (default: the divergence ones)."""
         number = self._warning_number
         return sum(int(number[w]) for w in ids)
