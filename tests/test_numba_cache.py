@@ -22,7 +22,7 @@ PACKAGE = Path(vbpsmc_gym.__file__).resolve().parent
 # Numba code outside the kernels: the bench's empty physics, a cfunc it installs by address.
 _NOT_IN_KERNELS = {"bench.py"}
 # No numba code, but compiled into the kernels: numba freezes its layouts' indices.
-_FROZEN_INTO_KERNELS = {"layouts.py"}
+_FROZEN_INTO_KERNELS = {"layouts.py", "robot.py"}
 
 
 def test_every_file_with_a_cached_kernel_is_stamped_by_all_of_them() -> None:

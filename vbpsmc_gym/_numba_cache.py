@@ -25,11 +25,12 @@ from numba.core import caching
 
 _PACKAGE = Path(__file__).resolve().parent
 #: The files compiled into the kernels, relative to the package: those defining cached
-#: kernels, ``_mjcall.py``, whose intrinsics they inline, and ``layouts.py``, whose indices
-#: numba freezes into them (tests/test_numba_cache.py checks that every file with a cached
-#: kernel is here).
+#: kernels, ``_mjcall.py``, whose intrinsics they inline, and ``layouts.py`` and ``robot.py``,
+#: whose constants numba freezes into them (tests/test_numba_cache.py checks that every file
+#: with a cached kernel is here).
 KERNEL_SOURCES = (
     "layouts.py",
+    "robot.py",
     "servos/sat.py",
     "servos/pid.py",
     "servos/psmc.py",

@@ -48,14 +48,14 @@ from vbpsmc_gym.layouts import (
     Loop,
     record_slices,
 )
+from vbpsmc_gym.robot import SLIDE  # MuJoCo's joint type (INDEX.type)
 from vbpsmc_gym.servos.kernels import tick as servo_tick
 
 # Sizes of the layouts, as ints (numba's len() of a named tuple is not a constant).
-N_STATS, N_CTX, N_PARAM, N_STATE, N_OUT = len(STATS), len(CTX), len(PARAM), len(STATE), len(OUT)
+N_STATS, N_PARAM, N_STATE, N_OUT = len(STATS), len(PARAM), len(STATE), len(OUT)
 N_INDEX, N_CFG, N_LIMIT, N_RECORD = len(INDEX), len(CFG), len(LIMIT), len(RECORD)
 VIOLATION_COLUMNS = tuple(VIOLATIONS.values())
 N_COUNTS = len(VIOLATIONS)
-SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)  # MuJoCo's joint types (INDEX.type)
 
 
 def record_fields(n: int, nj: int = 2, dims: int = 2) -> dict[str, slice | int]:
