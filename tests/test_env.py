@@ -292,7 +292,8 @@ def test_a_timestep_changed_after_make_stops_the_env() -> None:
         e.step(action)
     env.model.opt.timestep = 0.002
     qpos, rng = env.data.qpos.copy(), env.np_random.bit_generator.state
-    with pytest.raises(ValueError, match=r"timestep is 0\.002, but the env was made for 0\.001"):
+    made_for = r"timestep is 0\.002, but the servo loop was made for 0\.001"
+    with pytest.raises(ValueError, match=made_for):
         env.step(action)
     with pytest.raises(ValueError, match="timestep"):
         env.reset(seed=4)
@@ -310,7 +311,7 @@ def test_a_servo_or_model_of_another_timestep_assigned_directly_is_refused() -> 
     with pytest.raises(ValueError, match=r"servo T=0\.002 must equal"):
         env.servo = PID(T=0.002)  # env.servo is set_servo: refused at once
     assert env.servo is servo
-    env._servo = PID(T=0.002)  # past set_servo's check: step still refuses
+    env.shield.servo = PID(T=0.002)  # past set_servo's check: step still refuses
     with pytest.raises(ValueError, match=r"servo T=0\.002 must equal"):
         env.step(np.zeros(2))
     env = gym.make(ENV_ID).unwrapped
@@ -869,7 +870,7 @@ def test_the_shipped_model_lets_mujoco_size_its_arena(sized_model) -> None:
 
     env = gym.make(ENV_ID).unwrapped
     assert _arena_floor(str(model_path()), env.model) == env.model.narena  # no <size> in it
-    assert env.python_loop_reason is None and env.unwrapped._fused
+    assert env.python_loop_reason is None and not env.unwrapped.shield.python_loop
     small = str(sized_model("1M"))  # MuJoCo's own sizing of that file: the shipped arena
     assert _arena_floor(small, mujoco.MjModel.from_xml_path(small)) == env.model.narena
 
@@ -878,7 +879,7 @@ def test_an_arena_at_least_mujocos_own_keeps_the_compiled_loop(sized_model) -> N
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         env = gym.make(ENV_ID, model_file=str(sized_model("20M"))).unwrapped
-    assert env.python_loop_reason is None and env._fused
+    assert env.python_loop_reason is None and not env.shield.python_loop
 
 
 def test_a_smaller_arena_warns_and_steps_in_python(sized_model) -> None:
@@ -886,7 +887,7 @@ def test_a_smaller_arena_warns_and_steps_in_python(sized_model) -> None:
 
     with pytest.warns(PythonLoopWarning, match=r"arena of 1048576 bytes.*1 kHz loop in Python"):
         env = gym.make(ENV_ID, model_file=str(sized_model("1M"))).unwrapped
-    assert not env._fused and "less than the" in env.python_loop_reason
+    assert env.shield.python_loop and "less than the" in env.python_loop_reason
     env.reset(seed=0)
     *_, info = env.step(np.zeros(2, np.float32))  # 1 MB is plenty for this arm
     assert not info["sim_unstable"]
@@ -897,17 +898,17 @@ def test_a_replaced_model_with_a_smaller_arena_switches_to_python(sized_model) -
 
     env = gym.make(ENV_ID).unwrapped
     env.reset(seed=0)
-    assert env._fused
+    assert not env.shield.python_loop
     env.model = mujoco.MjModel.from_xml_path(str(sized_model("1M")))
     env.data = mujoco.MjData(env.model)
     with pytest.warns(PythonLoopWarning, match="arena of 1048576 bytes"):
         env.reset(seed=0)
-    assert not env._fused
+    assert env.shield.python_loop
     env.step(np.zeros(2, np.float32))
     env.model = mujoco.MjModel.from_xml_path(str(vbpsmc_gym.assets.model_path()))
     env.data = mujoco.MjData(env.model)
     env.reset(seed=0)  # MuJoCo's own sizing again: compiled
-    assert env._fused and env.python_loop_reason is None
+    assert not env.shield.python_loop and env.python_loop_reason is None
 
 
 # A contact on an arena too small for it: MuJoCo's out-of-memory error ends the process inside
@@ -934,8 +935,8 @@ for path in paths:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             env.reset(seed=0)
-        assert not env._fused, path  # the env's own choice for these models
-        env._fused = loop == "compiled"
+        assert env.shield.python_loop, path  # the env's own choice for these models
+        env.shield.python_loop = loop != "compiled"
         forearm = env.data.geom_xpos[env.model.geom("forearm").id, :2].copy()
         env.place_obstacle(forearm)  # onto the arm: its contacts need more of the arena
     except mujoco.FatalError:  # the bindings' own calls

@@ -20,7 +20,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from helpers import assert_same
+from helpers import assert_same, pre_shield_state
 
 import vbpsmc_gym  # noqa: F401  (registers the env)
 from vbpsmc_gym.assets import model_path
@@ -130,7 +130,7 @@ def test_step_reads_the_servo_without_the_property(monkeypatch: pytest.MonkeyPat
 def test_an_env_pickled_with_a_servo_attribute_unpickles() -> None:
     env = VBPSMCArmEnv()
     env.reset(seed=0)
-    state = env.__getstate__()
+    state = pre_shield_state(env)
     state["servo"] = state.pop("_servo")  # the layout before servo was a property
     old = VBPSMCArmEnv.__new__(VBPSMCArmEnv)
     old.__setstate__(state)
@@ -142,19 +142,19 @@ def test_an_env_pickled_with_a_servo_attribute_unpickles() -> None:
 def test_an_env_pickled_before_the_arena_check_unpickles() -> None:
     env = VBPSMCArmEnv()
     env.reset(seed=0)
-    state = env.__getstate__()
+    state = pre_shield_state(env)
     for key in ("_in_vector", "python_loop_reason", "_arena_min", "_model_file"):
         del state[key]  # the layout before the loop depended on the model's arena
     old = VBPSMCArmEnv.__new__(VBPSMCArmEnv)
     old.__setstate__(state)
-    assert old._fused and old.python_loop_reason is None
+    assert not old.shield.python_loop and old.python_loop_reason is None
     twin = pickle.loads(pickle.dumps(env))
     action = np.array([0.3, 0.1], np.float32)
     assert_same(old.step(action), twin.step(action))
     old.model = mujoco.MjModel.from_xml_path(str(model_path()))  # re-bound: decided anew
     old.data = mujoco.MjData(old.model)
     old.reset(seed=0)
-    assert old._fused
+    assert not old.shield.python_loop
 
 
 # ------------------------------------------------------------------- 3. constructor args

@@ -20,7 +20,7 @@ def _rollout(fused: bool, servo: str, space: str, faults: str, steps: int = 60) 
     env = apply_faults(
         gym.make("VBPSMCArm-v0", servo=servo, space=space, record_substeps=True), faults
     )
-    env.unwrapped._fused = fused
+    env.unwrapped.shield.python_loop = not fused
     obs, info = env.reset(seed=7)
     rng = np.random.default_rng(0)
     out = [obs]
@@ -35,7 +35,7 @@ def _rollout(fused: bool, servo: str, space: str, faults: str, steps: int = 60) 
 
 def test_the_fast_path_is_available() -> None:
     assert _mjcall.STEP1 != 0 and _mjcall.STEP2 != 0
-    assert gym.make("VBPSMCArm-v0").unwrapped._fused
+    assert not gym.make("VBPSMCArm-v0").unwrapped.shield.python_loop
 
 
 @pytest.mark.parametrize("servo", ["pid", "psmc", "vbpsmc"])
@@ -77,7 +77,7 @@ def test_contact_sensor_matches_the_contacts_net_force() -> None:
             con = d.contact[i]
             f = con.frame.reshape(3, 3).T @ buf[:3]
             net += f if con.geom1 == obstacle else -f
-        adr = base._sensor_adr
+        adr = base.shield.sensor_adr
         assert d.sensordata[adr] == d.ncon
         sensed = d.sensordata[adr + 1 : adr + 4]
         assert np.allclose(np.abs(sensed), np.abs(net), rtol=1e-9, atol=1e-9)
@@ -90,7 +90,7 @@ def test_contact_sensor_matches_the_contacts_net_force() -> None:
 def _switching_rollout(fused: bool) -> list:
     """Swap servos, toggle the record and change the power mid-episode."""
     env = gym.make("VBPSMCArm-v0", servo="vbpsmc").unwrapped
-    env._fused = fused
+    env.shield.python_loop = not fused
     env.reset(seed=3)
     rng = np.random.default_rng(1)
     out = []
@@ -324,7 +324,7 @@ def _limit_rollout(skip: bool, servo: str, fused: bool = True, model_file: str |
     kwargs = {} if model_file is None else {"model_file": model_file}
     env = gym.make("VBPSMCArm-v0", servo=servo, record_substeps=True,
                    skip_parked_collisions=skip, **kwargs).unwrapped  # fmt: skip
-    env._fused = fused
+    env.shield.python_loop = not fused
     rng = np.random.default_rng(0)
     out, limits, contacts = [env.reset(seed=0)], 0, 0
     for k in range(300):
@@ -350,7 +350,7 @@ def test_skipping_the_constraint_stage_changes_nothing(servo: str, fused: bool) 
     constraint stage off as well: the same steps, limits hit (PID) and contacts included."""
     skipped, n_lim, n_con, env = _limit_rollout(True, servo, fused)
     full, n_lim_full, n_con_full, _ = _limit_rollout(False, servo, fused)
-    assert env._ctx[vbpsmc_gym.layouts.CTX.cons] == 1
+    assert env.shield._ctx[vbpsmc_gym.layouts.CTX.cons] == 1
     assert_same(skipped, full)
     assert (n_lim, n_con) == (n_lim_full, n_con_full)
     assert (n_lim > 0) == (servo == "pid")  # PID overshoots into the limits, VB-PSMC does not
@@ -367,7 +367,7 @@ def test_the_constraint_stage_runs_for_models_with_other_constraints(tmp_path) -
     path.write_text(xml.replace(joint, joint.replace("/>", ' frictionloss="2.0"/>')))
     skipped, *_, env = _limit_rollout(True, "pid", model_file=str(path))
     full, *_ = _limit_rollout(False, "pid", model_file=str(path))
-    assert not env._skip_constraints and env._ctx[vbpsmc_gym.layouts.CTX.cons] == 0
+    assert not env._skip_constraints and env.shield._ctx[vbpsmc_gym.layouts.CTX.cons] == 0
     assert_same(skipped, full)
     weld = tmp_path / "equality.xml"
     weld.write_text(xml.replace("<actuator>", '<equality><joint joint1="elbow" polycoef="1 0 0 0 0"'
@@ -399,7 +399,7 @@ def test_an_obstacle_written_into_mocap_pos_collides_with_skipping_on(fused: boo
 
     contact = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     skipping = gym.make("VBPSMCArm-v0", skip_parked_collisions=True)
-    skipping.unwrapped._fused = fused
+    skipping.unwrapped.shield.python_loop = not fused
     # Another of the model's flags, set after construction, is left alone.
     gravity = int(mujoco.mjtDisableBit.mjDSBL_GRAVITY)
     full = gym.make("VBPSMCArm-v0")
@@ -459,10 +459,10 @@ def test_the_collision_flag_is_found_in_the_model_struct() -> None:
         assert env.model.opt.disableflags == int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         field.value = 0
     envs[0].reset(seed=0)
-    assert envs[0]._ctx[vbpsmc_gym.layouts.CTX.flags] == 0  # not switched: skipping off
+    assert envs[0].shield._ctx[vbpsmc_gym.layouts.CTX.flags] == 0  # not switched: skipping off
     skipping = gym.make("VBPSMCArm-v0", skip_parked_collisions=True).unwrapped
     skipping.reset(seed=0)
-    flags = skipping._ctx[vbpsmc_gym.layouts.CTX.flags]
+    flags = skipping.shield._ctx[vbpsmc_gym.layouts.CTX.flags]
     assert flags == _mjcall.disableflags_address(skipping.model) != 0
 
 

@@ -36,6 +36,7 @@ from vbpsmc_gym.faults import (
     apply_faults,
     fault_specs,
 )
+from vbpsmc_gym.layouts import INDEX
 
 ENV_ID = "VBPSMCArm-v0"
 SERVOS = ("pid", "psmc", "vbpsmc")
@@ -552,7 +553,8 @@ def test_sensor_noise_reaches_the_servo_not_the_observation() -> None:
     for a in actions[:50]:
         obs = noisy.step(a)[0]
         np.testing.assert_array_equal(obs[:2], base.data.site_xpos[base._site_id, :2])
-        np.testing.assert_array_equal(obs[12:14], np.clip(base.data.qvel[base._dofs], -50, 50))
+        qvel = base.data.qvel[base.shield.index[INDEX.dof]]
+        np.testing.assert_array_equal(obs[12:14], np.clip(qvel, -50, 50))
 
 
 def test_sensor_noise_scales_with_std() -> None:

@@ -128,14 +128,14 @@ def test_vector_env_refuses_an_event_that_overrides_step(registry: None) -> None
 def test_an_env_pickled_before_the_named_layouts_unpickles() -> None:
     import pickle
 
-    from helpers import assert_same
+    from helpers import assert_same, pre_shield_state
 
     from vbpsmc_gym.envs.arm import VBPSMCArmEnv
     from vbpsmc_gym.layouts import CFG, STATS
 
     env = VBPSMCArmEnv(space="joint", dist_weight=2.0, goal_tolerance=0.03)
     env.reset(seed=0)
-    state = env.__getstate__()
+    state = pre_shield_state(env)
     # The layout before the names: flat configuration and indices, weights as attributes.
     cfg = state.pop("_cfg")
     state["_fcfg"] = np.concatenate([cfg[CFG.speed_thr, :1], cfg[CFG.power, :1],

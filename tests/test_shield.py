@@ -224,13 +224,23 @@ def test_every_divergence_is_reported() -> None:
             shield.step(shield.command)
 
 
-def test_a_shield_cannot_be_copied_or_pickled() -> None:
+def test_a_copied_or_pickled_shield_steps_its_own_data_bit_for_bit() -> None:
     import pickle
 
-    shield = make("pid", "joint")
-    for copy_it in (copy.copy, copy.deepcopy, pickle.dumps):
-        with pytest.raises(TypeError, match="cannot be pickled or copied"):
-            copy_it(shield)
+    from helpers import assert_same
+
+    shield = make("vbpsmc", "task")
+    shield.sensor_noise = 1e-4  # drawn from the shield's rng, which the copies carry on
+    shield.step(shield.command + 0.02)
+    twins = [copy.deepcopy(shield), pickle.loads(pickle.dumps(shield))]
+    qpos = shield.data.qpos.copy()
+    runs = [[twin.step(twin.command + 0.03) for _ in range(4)] for twin in twins]
+    assert np.array_equal(shield.data.qpos, qpos)  # the original did not move
+    own = [shield.step(shield.command + 0.03) for _ in range(4)]
+    for run in runs:
+        assert_same(own, run)
+    with pytest.raises(TypeError, match=r"copy\.deepcopy"):
+        copy.copy(shield)  # would share the loop's arrays
 
 
 def test_the_robot_must_fit_the_shield() -> None:
@@ -262,5 +272,8 @@ def test_the_robot_must_fit_the_shield() -> None:
     shield.reset()
     with pytest.raises(TypeError, match="real numbers"):
         shield.step(np.array([1 + 2j]))
-    with pytest.raises(AttributeError):
-        shield.data = mujoco.MjData(model)  # fixed: a new robot is a new shield
+    with pytest.raises(TypeError, match="MjData"):
+        shield.data = "data"
+    shield.data = robot()[1]  # another model's data (a new robot is a new shield)
+    with pytest.raises(ValueError, match="not the model's"):
+        shield.step(shield.command)

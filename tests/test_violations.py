@@ -129,7 +129,7 @@ def test_sensor_noise_has_the_given_standard_deviation() -> None:
     draws = []
     for _ in range(100):
         env.step(np.zeros(2, np.float32))
-        draws.append(base._noise.copy())  # this step's encoder noise, one row per tick
+        draws.append(base.shield.noise.copy())  # this step's encoder noise, one row per tick
     sample = np.concatenate(draws)
     assert sample.shape == (100 * base.n_substeps, 2)
     # 4000 draws: the sample std lies within 5% of std with overwhelming probability

@@ -281,14 +281,14 @@ def measure_breakdown(servo: str, space: str, steps: int, repeats: int) -> dict[
     for env in envs:
         env.reset(seed=0)
     stepper, fused, empty = envs
-    empty._ctx[CTX.fn_step1] = empty._ctx[CTX.fn_step2] = no_physics.address
+    empty.shield._ctx[CTX.fn_step1] = empty.shield._ctx[CTX.fn_step2] = no_physics.address
     run_env = _env_runner(stepper)
     actions = _actions()
 
     def run_row(env: VBPSMCArmEnv, n: int) -> None:
         for i in range(n):
             env._act_in[:] = actions[(i // 25) % 50]
-            kern.run_row(env._ctx)  # the compiled step's one argument, see _kernels.run_row
+            kern.run_row(env.shield._ctx)  # the compiled step's one argument, see _kernels.run_row
 
     run_env(200)
     run_row(empty, 200)

@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 import mujoco
 import numpy as np
 
-from vbpsmc_gym.layouts import CFG, CTX, INDEX, LIMIT
+from vbpsmc_gym.layouts import INDEX, LIMIT
 
 HINGE, SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
 #: MuJoCo's warnings for a diverged simulation (it then resets mjData silently).
@@ -172,36 +172,3 @@ def checked_sensor_noise(value: float) -> float:
     if not (value >= 0.0 and math.isfinite(value)):
         raise ValueError(f"sensor_noise must be >= 0 and finite, got {value!r}")
     return value
-
-
-class FaultHooks:
-    """The abnormal events' hooks, ``power`` and ``sensor_noise``, where the loop reads them.
-
-    A mixin for the users of the compiled loop (:class:`~vbpsmc_gym.shield.Shield`,
-    :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv`): ``power`` lives in their float configuration
-    ``_cfg`` (:data:`~vbpsmc_gym.layouts.CFG`), the noise switch in their context row
-    ``_ctx``; the noise itself is drawn per tick into the loop's noise array.
-    """
-
-    _cfg: np.ndarray
-    _ctx: np.ndarray
-    _sensor_noise: float = 0.0
-
-    @property
-    def power(self) -> float:
-        """Fraction of the servo's torque that the motors deliver (1 normally, 0 power cut)."""
-        return float(self._cfg[CFG.power, 0])
-
-    @power.setter
-    def power(self, value: float) -> None:
-        self._cfg[CFG.power, 0] = checked_power(value)
-
-    @property
-    def sensor_noise(self) -> float:
-        """Standard deviation of the encoder noise on the measured joints [rad or m] (0: none)."""
-        return self._sensor_noise
-
-    @sensor_noise.setter
-    def sensor_noise(self, value: float) -> None:
-        self._sensor_noise = value = checked_sensor_noise(value)
-        self._ctx[CTX.noisy] = value > 0.0

@@ -9,7 +9,7 @@ import numbers
 import operator
 import os
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -21,26 +21,10 @@ from vbpsmc_gym import has_display
 from vbpsmc_gym.assets import model_path
 from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs import _mjcall
-from vbpsmc_gym.layouts import (
-    CFG,
-    CTX,
-    INDEX,
-    N_OBS,
-    OBS_SLICES,
-    PARAM,
-    STATS,
-    VIOLATIONS,
-    record_offsets,
-)
-from vbpsmc_gym.robot import (
-    DIVERGENCE_WARNINGS,
-    HINGE,
-    FaultHooks,
-    check_servo_period,
-    contact_sensor_address,
-    servoed_joints,
-)
-from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo, check_law
+from vbpsmc_gym.layouts import CFG, INDEX, N_OBS, OBS_SLICES, PARAM, STATS, record_offsets
+from vbpsmc_gym.robot import HINGE, servoed_joints
+from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo
+from vbpsmc_gym.shield import PythonLoopWarning, Shield, check_buffers, checked_servo
 
 SPACES = ("task", "joint")
 RENDER_MODES = ("human", "rgb_array")
@@ -117,8 +101,6 @@ def _as_action(action: Any) -> np.ndarray:
     return array
 
 
-# MuJoCo's warnings for constraints and contacts left out of a step (its arena was full).
-_ARENA_FULL = (int(mujoco.mjtWarning.mjWARN_CNSTRFULL), int(mujoco.mjtWarning.mjWARN_CONTACTFULL))
 # <size> attributes that bound MuJoCo's arena (its constraints, contacts and stack); -1: unset.
 _ARENA_SIZES = ("memory", "nstack", "njmax", "nconmax")
 
@@ -176,19 +158,65 @@ def _named_layouts(state: dict[str, Any]) -> dict[str, Any]:
     return state
 
 
-class PythonLoopWarning(RuntimeWarning):
-    """An env steps its 1 kHz loop in Python (its ``python_loop_reason`` says why)."""
+# The shield's attributes, from the names the env kept them under before it stood on a Shield.
+_SHIELD_FROM_ENV = {
+    "_model": "model", "_data": "data", "_n_substeps": "n_substeps", "_tick": "_tick",
+    "site_id": "_site_id", "index": "_index", "limits": "_limits", "cfg": "_cfg",
+    "sensor_adr": "_sensor_adr", "_command": "_command", "proxy": "_proxy", "stats": "_stats",
+    "counts": "_counts", "noise": "_noise", "_p": "_p", "_jac": "_jacp", "_rec_cols": "_rec_cols",
+    "_rec": "_rec", "_no_rec": "_no_rec", "_warn_ids": "_warning_ids",
+    "record_substeps": "record_substeps", "_needs_reset": "_needs_reset",
+    "_sensor_noise": "_sensor_noise", "_warnings0": "_warnings0",
+    "_force_bound_arg": "_force_bound_arg", "arena_floor": "_arena_min",
+    "python_loop_reason": "python_loop_reason", "servo": "_servo", "force_bound": "force_bound",
+}  # fmt: skip
+# What the env held then and has no more (the shield derives it), and what both hold.
+_PRE_SHIELD_ONLY = ("_dofs", "_ctrl_range", "_gear", "_model_file", "_fused", "_in_vector",
+                    "_cmd_low", "_cmd_half", "_flags0")  # fmt: skip
+_ENV_AND_SHIELD = ("_site_id", "_force_bound_arg")
 
 
-# The statistics a step's info reads, in this order.
-_STEP_STATS = operator.itemgetter(
-    STATS.speed_max, STATS.force_max, STATS.force_ratio_max, STATS.contact_max, STATS.unstable,
-    STATS.n_done, STATS.dist, STATS.reward_dist, STATS.reward_rate, STATS.reward, STATS.cost,
-    STATS.success,
-)  # fmt: skip
-# step() unpacks the counts in this order.
-if tuple(VIOLATIONS) != ("speed", "force", "joint_limit", "contact", "invalid_action"):
-    raise ImportError("VBPSMCArmEnv.step spells out the violations in another order")
+def _on_a_shield(state: dict[str, Any]) -> dict[str, Any]:
+    """An env's pickled state on a :class:`~vbpsmc_gym.shield.Shield`, from one before it.
+
+    Then the env kept the loop's arrays, its servo and its model and data itself.
+    """
+    state = dict(_named_layouts(state))
+    own = {key: state[old] for key, old in _SHIELD_FROM_ENV.items()}
+    own.update(space=state["space"], joint_space=state["joint_space"], dims=2, n=len(JOINTS),
+               rng=np.random.default_rng(), _python_asked=False, python_loop=not state["_fused"],
+               compiled_only=_VECTOR_ONLY if state["_in_vector"] else None)  # fmt: skip
+    for key in (*_SHIELD_FROM_ENV.values(), *_PRE_SHIELD_ONLY):
+        if key not in _ENV_AND_SHIELD:
+            state.pop(key, None)
+    shield = Shield.__new__(Shield)
+    shield.__setstate__(own)
+    state["shield"] = shield
+    return state
+
+
+# Why a vector env's arms step in compiled code only (Shield.require_compiled).
+_VECTOR_ONLY = (
+    "the vector env steps its arms in compiled code only, where MuJoCo's errors end the "
+    "process; use Gymnasium's SyncVectorEnv/AsyncVectorEnv (or SB3's DummyVecEnv/"
+    "SubprocVecEnv) of single envs, which step in Python then"
+)
+# The reach task's statistics a step's info reads, in this order.
+_TASK_STATS = operator.itemgetter(
+    STATS.dist, STATS.reward_dist, STATS.reward_rate, STATS.reward, STATS.success
+)
+
+
+def _of_shield(name: str, doc: str, settable: bool = False) -> property:
+    """The env's ``name``: the shield's (:class:`~vbpsmc_gym.shield.Shield`), set there too."""
+
+    def get(env: Any) -> Any:
+        return getattr(env.shield, name)
+
+    def put(env: Any, value: Any) -> None:
+        setattr(env.shield, name, value)
+
+    return property(get, put if settable else None, doc=doc)
 
 
 class _TaskTerm:
@@ -205,10 +233,10 @@ class _TaskTerm:
         self.name = name
 
     def __get__(self, env: Any, owner: type | None = None) -> Any:
-        return self if env is None else float(env._cfg[self.row, 0])
+        return self if env is None else float(env.shield.cfg[self.row, 0])
 
     def __set__(self, env: Any, value: float) -> None:
-        env._cfg[self.row, 0] = _bounded(self.name, value, self.positive)
+        env.shield.cfg[self.row, 0] = _bounded(self.name, value, self.positive)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -265,7 +293,7 @@ class ArmConfig:
             object.__setattr__(self, name, _flag(name, getattr(self, name)))
 
 
-class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
+class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     """Reach a goal with a two-link planar arm whose position servo is PID, PSMC or VB-PSMC.
 
     ## Description
@@ -432,10 +460,10 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
             _check_display()
 
         path = str(model_path() if model_file is None else model_file)
-        self.model = mujoco.MjModel.from_xml_path(path)
+        model = mujoco.MjModel.from_xml_path(path)
         # The frames are rendered into the model's offscreen framebuffer: a larger frame would
         # fail only at the first render().
-        frame = self.model.vis.global_
+        frame = model.vis.global_
         for name, value, limit, attr in (
             ("width", width, frame.offwidth, "offwidth"),
             ("height", height, frame.offheight, "offheight"),
@@ -446,34 +474,60 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
                     f'a larger one needs <visual><global {attr}="..."/> in the MJCF), '
                     f"got {value!r}"
                 )
-        self.data = mujoco.MjData(self.model)
         self.space = space
         self.joint_space = space == "joint"
         self.speed_limit = float(speed_limit)
         self.speed_tolerance = float(speed_tolerance)
         self.reset_noise_scale = float(reset_noise_scale)
-        self.record_substeps = config.record_substeps
         self.render_mode = render_mode
         self.width, self.height = int(width), int(height)
 
-        timestep = self.model.opt.timestep
+        timestep = model.opt.timestep
         n_sub = round(control_dt / timestep)
         if n_sub < 1 or not math.isclose(n_sub * timestep, control_dt, rel_tol=1e-9):
             raise ValueError(
                 f"control_dt={control_dt} must be an integer multiple of the model timestep "
                 f"{timestep}"
             )
-        self.n_substeps = int(n_sub)
-        self.dt = self.n_substeps * timestep  # policy period [s]
-        self._tick = timestep  # what the servo's T and n_substeps were made for
+        self.dt = n_sub * timestep  # policy period [s]
+        self._timestep = timestep  # the default servos' T
+        self._lookup_ids(model)
+        if self.joint_space:
+            self.workspace = (self._jnt_range[0] + JOINT_MARGIN, self._jnt_range[1] - JOINT_MARGIN)
+        else:
+            self.workspace = (TASK_WORKSPACE[0].copy(), TASK_WORKSPACE[1].copy())
+        self.goal_region = (TASK_WORKSPACE[0].copy(), TASK_WORKSPACE[1].copy())
+        self._force_bound_arg = force_bound
 
-        self._lookup_ids()
+        # The physics side: the servo at every tick of the arm's two hinges (task space: the end
+        # effector's x-y), its statistics and record. One compiled call per step runs its ticks;
+        # the Python loop remains for a MuJoCo whose C library cannot be located, and for a model
+        # whose arena MuJoCo could exhaust: its out-of-memory error would end the process inside
+        # the compiled loop, while through the bindings it raises mujoco.FatalError. The
+        # shipped model has no <size>: MuJoCo sizes its arena (no second compile).
+        first = self._new_servo(servo, servo_params, model.opt.timestep)
+        #: The servo layer under the task (:class:`~vbpsmc_gym.shield.Shield`): the robot's
+        #: model and data, the servo, the loop and its statistics.
+        self.shield = Shield(
+            model, mujoco.MjData(model), joints=JOINTS, actuators=JOINTS, site=SITE,
+            space=space, dims=2, servo=first, n_substeps=int(n_sub), speed_limit=speed_limit,
+            speed_tolerance=speed_tolerance, force_bound=self._force_bound_for(first),
+            record_substeps=config.record_substeps, contact_sensor="obstacle_contact",
+            joint_types=(HINGE,),
+            arena_floor=model.narena if model_file is None else _arena_floor(path, model),
+        )  # fmt: skip
+        cfg = self.shield.cfg  # the reach task's rows: the action map and the reward's terms
+        low, high = self.workspace
+        cfg[CFG.cmd_low], cfg[CFG.cmd_half] = low, (high - low) / 2
+        cfg[CFG.dist_weight, 0], cfg[CFG.rate_weight, 0] = dist_weight, action_rate_weight
+        cfg[CFG.goal_tol, 0] = goal_tolerance
+
         self._skip_parked = config.skip_parked_collisions
-        self._flags0 = int(self.model.opt.disableflags)  # the model's own, kept while placed
+        flags = int(model.opt.disableflags)  # the model's own, kept while placed
         self._contact_bit = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-        self._contact_own = self._flags0 & self._contact_bit
+        self._contact_own = flags & self._contact_bit
         self._constraint_bit = int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
-        self._constraint_own = self._flags0 & self._constraint_bit
+        self._constraint_own = flags & self._constraint_bit
         if self._skip_parked:
             others = self._collisions_without_obstacle()
             if others:
@@ -485,19 +539,6 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
         # step then turns the constraint stage off as well (_kernels.switch_constraints), where
         # the model has no other kind of constraint.
         self._skip_constraints = self._skip_parked and self._only_joint_limits()
-        self.goal_region = (TASK_WORKSPACE[0].copy(), TASK_WORKSPACE[1].copy())
-        if self.joint_space:
-            self.workspace = (self._jnt_range[0] + JOINT_MARGIN, self._jnt_range[1] - JOINT_MARGIN)
-        else:
-            self.workspace = (TASK_WORKSPACE[0].copy(), TASK_WORKSPACE[1].copy())
-
-        low, high = self.workspace
-        self._cmd_low = (float(low[0]), float(low[1]))
-        self._cmd_half = (float(high[0] - low[0]) / 2, float(high[1] - low[1]) / 2)
-        self._force_bound_arg = force_bound
-        self._sensor_noise = 0.0  # the fault hooks (FaultHooks; power lives in _cfg)
-        self._servo: Servo  # behind the servo property; step reads it directly
-        self.set_servo(servo, servo_params)
 
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         bounds = {"ee_pos": 0.7, "ee_vel": 10.0, "command": 1.0, "cos_q": 1.0, "sin_q": 1.0,
@@ -509,126 +550,103 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
             else:
                 low[cols], high[cols] = -bounds[name], bounds[name]
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
-
-        self._warning_ids = np.array(DIVERGENCE_WARNINGS, dtype=np.int64)
-        # One compiled call per env step runs all the ticks (see _mjcall); the Python-level
-        # loop remains for a MuJoCo whose C library cannot be located, and for a model whose
-        # arena MuJoCo could exhaust: its out-of-memory error would end the process inside
-        # the compiled loop, while through the bindings it raises mujoco.FatalError.
-        # The shipped model has no <size>: MuJoCo sizes its arena (no second compile).
-        self._model_file = path
-        self._arena_min = (
-            self.model.narena if model_file is None else _arena_floor(path, self.model)
-        )
-        self._in_vector = False  # a vector env's arm: the compiled loop only
-        #: Why the env steps with the Python loop (None: it runs the compiled one).
-        self.python_loop_reason: str | None = None
-        self._decide_loop(stacklevel=3)  # sets _fused
-        self._jacp = np.zeros((2, len(JOINTS)))
+        # The task's arrays, which the compiled step reads and writes (_task_columns).
         self._obs = np.zeros(self.observation_space.shape)
-        self._proxy = np.zeros(2)
-        self._p = np.zeros(2)
-        self._stats = np.zeros(len(STATS))
-        self._counts = np.zeros(len(VIOLATIONS), dtype=np.int64)  # info["violations"]
-        self._rec_cols = np.array(record_offsets(2, len(JOINTS)), dtype=np.int64)
-        n_rec = int(self._rec_cols[-1])
-        self._rec = np.zeros((self.n_substeps, n_rec))
-        self._no_rec = np.zeros((1, n_rec))
         self._goal = np.zeros(2)
         self._action = np.zeros(2)
         self._act_in = np.zeros(2)  # the policy's raw action of the current step
-        self._command = np.zeros(2)
-        self._needs_reset = True
-        self._noise = np.zeros((self.n_substeps, len(JOINTS)))  # encoder noise of one step
-        self._warnings0 = 0  # MuJoCo's divergence warnings at reset
         self._attach()
 
-    # The arrays that use_buffers() may replace, by its keyword, and the env's attribute.
-    _BUFFERS: ClassVar[dict[str, str]] = {
-        "context": "_ctx", "stats": "_stats", "counts": "_counts", "obs": "_obs",
-        "command": "_command", "proxy": "_proxy", "goal": "_goal", "action": "_action",
-        "act_in": "_act_in", "noise": "_noise",
-    }  # fmt: skip
+    # ------------------------------------------------------------------- the physics side
+    model = _of_shield("model", "The arm's model; another with the same names may be given.", True)
+    data = _of_shield("data", "The arm's data; a copy may be given (a state restored).", True)
+    n_substeps = _of_shield("n_substeps", "Servo ticks per env step (``control_dt`` / timestep).")
+    force_bound = _of_shield("force_bound", "The bound the servo's force is counted against.")
+    python_loop_reason = _of_shield(
+        "python_loop_reason", "Why the env steps with the Python loop (``None``: it does not)."
+    )
+    # The abnormal events' hooks (vbpsmc_gym.faults); reset() restores both.
+    power = _of_shield("power", "Fraction of the servo's torque the motors deliver (0: cut).", True)
+    sensor_noise = _of_shield("sensor_noise", "Encoder noise on the joints [rad] (0: none).", True)
+
+    @property
+    def record_substeps(self) -> bool:
+        """Whether ``info`` holds the substep record (may be switched between steps)."""
+        return self.shield.record_substeps
+
+    @record_substeps.setter
+    def record_substeps(self, value: bool) -> None:
+        self.shield.record_substeps = _flag("record_substeps", value)
+
+    # The arrays of the task that use_buffers() may replace, by its keyword, and the attribute.
+    _BUFFERS: ClassVar[dict[str, str]] = {"obs": "_obs", "goal": "_goal", "action": "_action",
+                                          "act_in": "_act_in"}  # fmt: skip
 
     def use_buffers(self, **buffers: np.ndarray) -> None:
         """Keep the step's arrays in ``buffers`` instead of the env's own (e.g. rows of a batch).
 
-        For a vector env that owns batched arrays of which each arm's are views: ``context``
-        (the compiled step's row), ``stats``, ``counts``, ``obs``, ``command``, ``proxy``,
-        ``goal``, ``action``, ``act_in`` (the policy's raw action) and ``noise``. Each takes
-        the current values and must have the shape and dtype of the array it replaces and be
+        For a vector env that owns batched arrays of which each arm's are views: the shield's
+        (:meth:`Shield.use_buffers <vbpsmc_gym.shield.Shield.use_buffers>`: ``context``,
+        ``stats``, ``counts``, ``command``, ``proxy``, ``noise``) and the task's ``obs``,
+        ``goal``, ``action`` and ``act_in`` (the policy's raw action). Each takes the current
+        values and must have the shape and dtype of the array it replaces and be
         C-contiguous; the step is bound to them at once. The caller keeps them alive.
 
         Raises:
             ValueError: For an unknown name, or an array of another shape, dtype or layout.
         """
-        unknown = sorted(set(buffers) - set(self._BUFFERS))
-        if unknown:
-            raise ValueError(f"unknown buffers {unknown}; valid: {list(self._BUFFERS)}")
-        for name, array in buffers.items():
-            own = getattr(self, self._BUFFERS[name])
-            if not (
-                isinstance(array, np.ndarray)
-                and array.shape == own.shape
-                and array.dtype == own.dtype
-                and array.flags.c_contiguous
-            ):
-                raise ValueError(
-                    f"buffer {name!r} must be a C-contiguous {own.dtype} array of shape "
-                    f"{own.shape}, got {array!r}"
-                )
-        for name, array in buffers.items():
-            array[...] = getattr(self, self._BUFFERS[name])
-            setattr(self, self._BUFFERS[name], array)
-        self._bind()
+        shield = self.shield
+        check_buffers([(self, self._BUFFERS), (shield, shield._BUFFERS)], buffers)
+        shield._bind()
 
-    # Attributes that point into MjData's memory (or hold addresses, or a renderer): not
-    # copied or pickled, but derived again from the copy's own arrays (_attach).
-    _DERIVED = ("_warning_number", "_obstacle_pos", "_viewed", "_ctx",
-                "_bound", "_held", "_obs_ee", "_renderer", "_viewer", "_opt")  # fmt: skip
+    # Attributes that point into the arrays of another object (or hold a renderer): not copied
+    # or pickled, but derived again (_attach).
+    _DERIVED = ("_obs_ee", "_renderer", "_viewer")
 
     def _attach(self) -> None:
-        """Derive the views into ``data`` and a fresh context row (at creation and unpickling)."""
-        self._attach_views()
-        self._opt = self.model.opt  # for check_timestep(): 0.1 us a read, model.opt 0.4 us
-        # The context row of the compiled step (layouts.CTX): the addresses of the arrays
-        # above, the servo's and MuJoCo's. _bind() writes it; step() re-binds whenever the
-        # servo's arrays, the force configuration or record_substeps changed.
-        self._ctx = np.zeros(len(CTX), dtype=np.int64)
-        self._bound: tuple[Any, ...] = (None,) * 7
-        self._held: dict[int, np.ndarray] = {}  # the row (-1) and each address's array
+        """Put the task on the shield, no renderer (at creation and unpickling)."""
+        self._obs_ee = self._obs[OBS_SLICES["ee_pos"]]
         self._renderer: mujoco.Renderer | None = None
         self._viewer: Any = None
-        if not self._needs_reset:
-            self._bind()
+        self.shield.attach_task(self._task_columns)
 
-    def _attach_views(self) -> None:
-        # Views into MjData's memory, fixed for the data's life: the warning counters (read by
-        # every step of the Python loop) and the obstacle's position (bound into the row).
-        d = self.data
-        self._warning_number = d.warning.number
-        self._obstacle_pos = d.mocap_pos[self._obstacle_mocap]
-        self._viewed = d
+    def _task_columns(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """The reach task's part of the compiled step (:meth:`Shield.attach_task`)."""
+        space = self.observation_space
+        arrays = {
+            "goal": self._goal, "action": self._action, "act_in": self._act_in,
+            "obs_low": space.low, "obs_high": space.high, "obs": self._obs,
+            "mocap": self.data.mocap_pos[self._obstacle_mocap], "home": self._obstacle_home,
+        }  # fmt: skip
+        flags = self._flags_address() if self._skip_parked else 0
+        values = {
+            "flags": flags, "contact_bit": self._contact_bit, "contact_own": self._contact_own,
+            "cons": flags != 0 and self._skip_constraints,
+            "constraint_bit": self._constraint_bit, "constraint_own": self._constraint_own,
+            "n_obs": len(self._obs),
+        }  # fmt: skip
+        self._obs_ee = self._obs[OBS_SLICES["ee_pos"]]
+        return arrays, values
 
     def __getstate__(self) -> dict[str, Any]:
-        """Pickling and ``copy.deepcopy``: everything but the views and addresses."""
+        """Pickling and ``copy.deepcopy``: everything but the views and the renderer."""
         return {k: v for k, v in self.__dict__.items() if k not in self._DERIVED}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        """Restore a pickled or copied env, bound to its own MjData and arrays."""
+        """Restore a pickled or copied env (also one pickled before today's layouts)."""
         if "servo" in state:  # pickled before servo became a property
             state = {**state, "_servo": state["servo"]}
             del state["servo"]
         # Pickled before the loop depended on the model's arena: as then, the compiled one.
         defaults = {"_in_vector": False, "python_loop_reason": None, "_arena_min": 0,
-                    "_model_file": "", "config": None}  # fmt: skip
-        state = _named_layouts({**defaults, **state})
+                    "_model_file": "", "config": None, "_fused": True}  # fmt: skip
+        if "shield" not in state:
+            state = _on_a_shield({**defaults, **state})
+        state.setdefault("_timestep", state["shield"]._tick)
         self.__dict__.update(state)
         self._attach()
 
-    # The hooks of the abnormal events (vbpsmc_gym.faults), power and sensor_noise, are
-    # FaultHooks' properties, which write where the compiled step reads them; reset() restores
-    # both. The reach task's numbers likewise:
+    # The reach task's numbers, where the compiled step reads them:
     dist_weight = _TaskTerm(
         CFG.dist_weight,
         False,
@@ -642,22 +660,20 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
     )
 
     # ----------------------------------------------------------------------------- set-up
-    def _lookup_ids(self) -> None:
-        m = self.model
-        # The shoulder and elbow must be hinges (inverse_kinematics, the lever arms).
+    def _lookup_ids(self, m: mujoco.MjModel) -> None:
+        # The shoulder and elbow must be hinges (inverse_kinematics, the lever arms); the
+        # shield checks them again for its own use.
         robot = servoed_joints(m, JOINTS, JOINTS, SITE, types=(HINGE,))
-        self._site_id, self._index, self._limits = robot.site, robot.index, robot.limits
-        self._dofs, self._qadr = robot.index[INDEX.dof], robot.index[INDEX.qpos]
+        self._site_id = site = robot.site
         self._jnt_ids = robot.index[INDEX.joint]
-        ids, site = list(self._jnt_ids), robot.site
+        self._qadr = robot.index[INDEX.qpos]
+        ids = list(self._jnt_ids)
         self._jnt_range = (m.jnt_range[ids, 0].copy(), m.jnt_range[ids, 1].copy())
-        self._ctrl_range, self._gear = (robot.ctrl_low, robot.ctrl_high), robot.gear
         self._goal_mocap = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "goal")]
         obstacle = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "obstacle")
         self._obstacle_mocap = m.body_mocapid[obstacle]
         self._obstacle_home = m.body_pos[obstacle].copy()
         self._obstacle_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "obstacle")
-        self._sensor_adr = contact_sensor_address(m, "obstacle_contact")
         self._home_key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
         # Longest lever arm of each joint about the end effector, for the joint-space defaults:
         # shoulder-to-tip distance at the most stretched elbow angle, and the forearm length.
@@ -676,20 +692,20 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
                 "K": (PAPER_GAINS["K"],) * 2,
                 "B": (PAPER_GAINS["B"],) * 2,
                 "L": (PAPER_GAINS["L"],) * 2,
-                "T": self.model.opt.timestep,
+                "T": self._timestep,
                 "F": tuple(round(PAPER_GAINS["F"] * ri, 1) for ri in r),
                 "H": (PAPER_GAINS["H"],) * 2,
                 "V": (self.speed_limit / sum(r),) * 2,
                 "norm": "axis",
             }
         else:
-            full = {**PAPER_GAINS, "T": self.model.opt.timestep, "V": self.speed_limit}
+            full = {**PAPER_GAINS, "T": self._timestep, "V": self.speed_limit}
         return {k: v for k, v in full.items() if k in cls.Config.param_names()}
 
     @property
     def servo(self) -> Servo:
         """The position servo. Assigning one is :meth:`set_servo` (checked, a fresh copy)."""
-        return self._servo
+        return self.shield.servo
 
     @servo.setter
     def servo(self, servo: str | Servo) -> None:
@@ -708,86 +724,26 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
                 invalid gains, or ``T`` different from the model timestep. The env is then
                 unchanged.
         """
-        if servo_params is not None and not isinstance(servo_params, Mapping):
-            raise TypeError(f"servo_params must be a dict or None, got {servo_params!r}")
-        params = dict(servo_params or {})
-        if isinstance(servo, str):
-            if servo not in SERVOS:
-                raise ValueError(f"unknown servo {servo!r}; valid: {list(SERVOS)}")
-            valid = SERVOS[servo].Config.param_names()
-            unknown = sorted(set(params) - set(valid))
-            if unknown:
-                raise ValueError(
-                    f"unknown servo_params {unknown} for servo {servo!r}; valid: {list(valid)}"
-                )
-            new = SERVOS[servo](**{**self.default_servo_params(servo), **params})
-        elif isinstance(servo, Servo):
-            new = servo.replace(**params)
-        else:
-            raise ValueError(
-                f"servo must be one of {list(SERVOS)} or a Servo instance, got {servo!r}"
-            )
-        check_law(new)
-        check_servo_period(new, self.model.opt.timestep)
-        if new.config.n not in (None, 2):
-            raise ValueError(f"servo gains are for {new.config.n} coordinates; the arm has 2")
-        new.reset(np.zeros(2))  # allocate; the real reset happens below or in reset()
-        bound = self._resolve_force_bound(new)  # may raise: the env is not changed before
-        self._servo, self.force_bound = new, bound
-        cfg = np.zeros((len(CFG), 2))
-        cfg[CFG.speed_thr, 0] = self.speed_limit * (1.0 + self.speed_tolerance)
-        # The fault hook's and the reach task's numbers carry over from the servo before (at
-        # creation: the arguments).
-        old = getattr(self, "_cfg", None)
-        if old is None:
-            config = self.config
-            cfg[CFG.power, 0] = 1.0
-            cfg[CFG.dist_weight, 0], cfg[CFG.rate_weight, 0] = (
-                config.dist_weight,
-                config.action_rate_weight,
-            )
-            cfg[CFG.goal_tol, 0] = config.goal_tolerance
-        else:
-            for row in (CFG.power, CFG.dist_weight, CFG.rate_weight, CFG.goal_tol):
-                cfg[row, 0] = old[row, 0]
-        cfg[CFG.force_bound] = np.broadcast_to(self.force_bound, (2,))
-        cfg[CFG.joint_low], cfg[CFG.joint_high] = self._jnt_range
-        cfg[CFG.ctrl_low], cfg[CFG.ctrl_high] = self._ctrl_range
-        cfg[CFG.gear] = self._gear
-        cfg[CFG.cmd_low], cfg[CFG.cmd_half] = self._cmd_low, self._cmd_half  # the action map
-        self._cfg = cfg
-        if not getattr(self, "_needs_reset", True):
-            new.reset(self._measure(), self._command)
+        new = self._new_servo(servo, servo_params, self.model.opt.timestep)
+        self.shield.set_servo(new, force_bound=self._force_bound_for(new))
 
-    def _resolve_force_bound(self, servo: Servo) -> np.ndarray:
-        """The force bound of ``servo``: the ``force_bound`` argument, else its ``F``."""
-        arg = self._force_bound_arg
-        if arg is not None:
-            try:
-                bound = np.asarray(arg, dtype=np.float64)
-            except (TypeError, ValueError):
-                raise TypeError(f"force_bound must be a number or a pair, got {arg!r}") from None
-            if bound.ndim > 1 or bound.size not in (1, 2):
-                raise ValueError(f"force_bound must be a number or a pair, got {arg!r}")
-            bound = np.broadcast_to(bound.reshape(-1), (2,)).copy()
-        else:
-            bound = servo.params[PARAM.F].copy()  # the servo's F (inf for PID)
-            if not np.all(np.isfinite(bound)):
-                bound = np.asarray(self.default_servo_params("psmc")["F"], float)
-                bound = np.broadcast_to(bound, (2,)).copy()
-        if np.any(~(bound > 0)):
-            raise ValueError(f"force_bound must be positive, got {arg!r}")
-        if servo.axis_norm is False and bound[0] != bound[1]:
-            raise ValueError("with norm='l2' the force bound must be a scalar")
-        return bound
+    def _new_servo(self, servo: str | Servo, servo_params: Any, timestep: float) -> Servo:
+        """A servo for the arm from a name (the env's defaults) or an instance, checked."""
+        return checked_servo(servo, servo_params, n=2, timestep=timestep,
+                             defaults=self.default_servo_params)  # fmt: skip
+
+    def _force_bound_for(self, servo: Servo) -> Any:
+        """The force bound of ``servo``: the ``force_bound`` argument, else its ``F``.
+
+        PID has no ``F``: its force is counted against the default ``F`` of the space.
+        """
+        if self._force_bound_arg is not None:
+            return self._force_bound_arg
+        if np.all(np.isfinite(servo.params[PARAM.F])):
+            return servo.params[PARAM.F]
+        return self.default_servo_params("psmc")["F"]
 
     # ---------------------------------------------------------------------------- helpers
-    def _measure(self) -> np.ndarray:
-        """``p`` in the servo's space at the current (forward-computed) state."""
-        if self.joint_space:
-            return self.data.qpos[self._qadr].copy()
-        return self.data.site_xpos[self._site_id, :2].copy()
-
     def _normalise(self, command: np.ndarray) -> np.ndarray:
         """Inverse of the action map: the (unclipped) action of a command in the servo's space."""
         low, high = self.workspace
@@ -795,29 +751,6 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
 
     def _to_action(self, command: np.ndarray) -> np.ndarray:
         return np.clip(self._normalise(command), -1.0, 1.0)
-
-    def _binding(self) -> tuple[Any, ...]:
-        servo = self._servo
-        return (servo.state, servo.out, servo.params, self._cfg, self.record_substeps, self.data,
-                self.model)  # fmt: skip
-
-    def _bind_if_stale(self) -> None:
-        """Re-bind if the servo or its arrays, the force bounds, the record or data changed.
-
-        ``data`` and ``model`` both count: the row holds their addresses (and, with
-        ``skip_parked_collisions``, the address of the model's flags).
-        """
-        servo, (state, out, params, fcfg, record, data, model) = self._servo, self._bound
-        if (
-            servo.state is not state
-            or servo.out is not out
-            or servo.params is not params
-            or self._cfg is not fcfg
-            or self.record_substeps is not record
-            or self.data is not data
-            or self.model is not model
-        ):
-            self._bind()
 
     def check_timestep(self) -> None:
         """Raise ``ValueError`` where the model's timestep is not the one the env was made for.
@@ -829,60 +762,7 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
         ``dt``; putting the timestep back lets it go on. (A servo assigned to ``env.servo`` is
         checked at once, by :meth:`set_servo`.)
         """
-        timestep = self._opt.timestep
-        if timestep != self._tick:
-            raise ValueError(
-                f"model.opt.timestep is {timestep}, but the env was made for {self._tick} "
-                f"(the servo's T, {self.n_substeps} substeps per step of {self.dt} s); make a "
-                "new env for another timestep"
-            )
-        check_servo_period(self._servo, timestep)
-
-    def _bind(self) -> None:
-        """Write the addresses, scalars and shapes of this env's step into its context row.
-
-        Every array whose address goes into the row is held by the env (or its servo), and
-        ``step`` re-binds before the compiled call whenever one of them was replaced, so the
-        row never points at freed memory.
-        """
-        m, d, servo, c = self.model, self.data, self._servo, self._ctx
-        if self._bound[6] is not None and m is not self._bound[6]:
-            # env.model replaced: its arena decides the loop anew (before the row changes, so
-            # that a refusal leaves the row on the arrays it holds).
-            self._decide_loop(stacklevel=5)
-        self._opt = m.opt  # env.model may have been replaced
-        self.check_timestep()
-        if d is not self._viewed:  # data was replaced: view the new one
-            self._attach_views()
-        rec = self._rec if self.record_substeps else self._no_rec
-        space = self.observation_space
-        arrays, values = kern.loop_columns(m, d, servo)
-        arrays.update({
-            "cmd": self._command, "p": self._p, "index": self._index, "cfg": self._cfg,
-            "stats": self._stats, "jac": self._jacp, "rec": rec, "rec_cols": self._rec_cols,
-            "noise": self._noise, "warn_ids": self._warning_ids, "goal": self._goal,
-            "action": self._action, "act_in": self._act_in, "obs_low": space.low,
-            "obs_high": space.high, "obs": self._obs, "proxy": self._proxy,
-            "counts": self._counts, "mocap": self._obstacle_pos, "home": self._obstacle_home,
-            "limits": self._limits,
-        })  # fmt: skip
-        flags = self._flags_address() if self._skip_parked else 0
-        values.update({
-            "n_sub": self.n_substeps, "joint_space": self.joint_space,
-            "record": self.record_substeps, "site": self._site_id,
-            "sensor_adr": self._sensor_adr, "flags": flags,
-            "contact_bit": self._contact_bit, "contact_own": self._contact_own,
-            "cons": flags != 0 and self._skip_constraints,
-            "constraint_bit": self._constraint_bit, "constraint_own": self._constraint_own,
-            "noisy": self._sensor_noise > 0.0, "warnings0": self._warnings0, "has_task": True,
-            # the arrays' sizes
-            "n": 2, "nj": len(JOINTS), "dims": self._jacp.shape[0],
-            "cfg_width": self._cfg.shape[1], "n_rec": rec.shape[0], "n_col": rec.shape[1],
-            "n_warn_ids": len(self._warning_ids), "n_obs": len(self._obs),
-        })  # fmt: skip
-        self._held = kern.write_row(c, self._held, arrays, values)
-        self._bound = self._binding()
-        self._obs_ee = self._obs[OBS_SLICES["ee_pos"]]
+        self.shield.check_timestep()
 
     def _flags_address(self) -> int:
         """Where the compiled step writes the collision flag (see ``_mjcall``), or 0."""
@@ -896,49 +776,10 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
             )
         return address
 
-    def _decide_loop(self, stacklevel: int) -> None:
-        """Compiled loop or Python loop, for the env's current model (at creation and re-bind).
-
-        The Python loop where MuJoCo's C library was not found, or where the model's arena is
-        smaller than MuJoCo sizes it for the env's model file (``_arena_floor``): MuJoCo's
-        out-of-memory error would end the process inside the compiled loop.
-        """
-        if _mjcall.STEP1 == 0 or _mjcall.STEP2 == 0:  # pragma: no cover - another wheel layout
-            reason: str | None = "MuJoCo's C library was not found"
-        elif self.model.narena < self._arena_min:
-            reason = (
-                f"the model's <size> gives MuJoCo an arena of {self.model.narena} bytes, less "
-                f"than the {self._arena_min} it sizes itself for {self._model_file}"
-            )
-        else:
-            reason = None
-        if reason is not None and self._in_vector:
-            raise ValueError(
-                f"{reason}: the vector env steps its arms in compiled code only, where MuJoCo's "
-                "errors end the process; use Gymnasium's SyncVectorEnv/AsyncVectorEnv (or "
-                "SB3's DummyVecEnv/SubprocVecEnv) of single envs, which step in Python then"
-            )
-        if reason is not None and reason != self.python_loop_reason:
-            warnings.warn(
-                f"{reason}: this env steps its 1 kHz loop in Python, about 2.7x slower, where "
-                "MuJoCo's errors (such as running out of arena memory) raise mujoco.FatalError "
-                "instead of ending the process, and constraints MuJoCo leaves out for want of "
-                "memory are reported. For the compiled loop, leave <size memory> unset or at "
-                "least as large",
-                PythonLoopWarning,
-                stacklevel=stacklevel,
-            )
-        self.python_loop_reason = reason
-        self._fused = reason is None
-
-    def _warning_count(self, ids: Sequence[int] = DIVERGENCE_WARNINGS) -> int:
-        """How often MuJoCo has raised the warnings ``ids`` (default: the divergence ones)."""
-        number = self._warning_number
-        return sum(int(number[w]) for w in ids)
-
     def _get_obs(self) -> np.ndarray:
-        self._bind_if_stale()  # the compiled observation reads the row's arrays
-        kern.observe_row(self._ctx)
+        shield = self.shield
+        shield._bind_if_stale()  # the compiled observation reads the row's arrays
+        kern.observe_row(shield._ctx)
         return self._obs.copy()
 
     def place_obstacle(self, pos: np.ndarray | None, yaw: float = 0.0) -> None:
@@ -1117,7 +958,7 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
     @property
     def command(self) -> np.ndarray:
         """Current held command in the servo's space (m or rad)."""
-        return self._command.copy()
+        return self.shield.command
 
     # ------------------------------------------------------------------------------- API
     def reset(
@@ -1147,14 +988,8 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
         self.power = 1.0
         self.sensor_noise = 0.0
         self.place_obstacle(None)  # also runs mj_forward
-        p0 = self._measure()
-        self._command[:] = p0  # in place, like the goal
-        self._action[:] = self._to_action(p0)
-        self._servo.reset(p0)
-        self._warnings0 = self._warning_count()
-        self._bind_if_stale()
-        self._ctx[CTX.warnings0] = self._warnings0
-        self._needs_reset = False
+        p0 = self.shield.restart()  # holding still: the command is p(0)
+        self._action[:] = self._to_action(p0)  # in place, like the goal
         if self.render_mode == "human":
             self.render()
         return self._get_obs(), self._info_reset()
@@ -1191,87 +1026,58 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
             "distance": float(np.linalg.norm(self.data.site_xpos[self._site_id, :2] - self._goal)),
         }
 
+    def _info_reset(self) -> dict[str, Any]:
+        return {
+            "ee_pos": self.data.site_xpos[self._site_id, :2].copy(),
+            "goal": self._goal.copy(),
+            "command": self.shield.command,
+            "distance": float(np.linalg.norm(self.data.site_xpos[self._site_id, :2] - self._goal)),
+        }
+
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Hold the command given by ``action`` for ``n_substeps`` servo ticks."""
-        if self._needs_reset:
+        """Hold the command given by ``action`` for ``n_substeps`` servo ticks.
+
+        Gymnasium's ``reacher_v5`` shape: the shield runs the ticks (``do_simulation``); the
+        observation and the reach task's terms come out of the same compiled call
+        (:func:`~vbpsmc_gym.envs._kernels.observe`, :func:`~vbpsmc_gym.envs._kernels.reach_terms`)
+        and the info from the shield's (:meth:`~vbpsmc_gym.shield.Shield.info_of`) plus the
+        task's entries.
+        """
+        shield = self.shield
+        if shield._needs_reset:
             raise RuntimeError("call reset() before step()")
-        if self._opt.timestep != self._tick:  # inlined check_timestep(): every step
-            self.check_timestep()
+        if shield._opt.timestep != shield._tick:  # inlined check_timestep(): every step
+            shield.check_timestep()
         if type(action) is not np.ndarray or action.dtype.kind != "f":
             action = _as_action(action)  # the type check costs nothing on a float ndarray
         if action.shape != (2,):
             raise ValueError(f"action must have shape (2,), got {action.shape}")
         self._act_in[...] = action  # clipped, mapped and checked by the compiled step
-        record = self.record_substeps
-        t0 = self.data.time if record else 0.0
-        if self._sensor_noise > 0.0:
+        t0 = shield._data.time if shield.record_substeps else 0.0
+        if shield._sensor_noise > 0.0:
             self._draw_noise()
-        self._bind_if_stale()
         # The substep loop, one compiled call: at every physics tick the servo runs on the state
         # that mj_step1 has just computed (positions, velocities at time k), then mj_step2
         # applies its torques, resolves contacts and integrates to k + 1, then mj_step1.
-        if self._fused:
-            kern.run_row(self._ctx)
-        else:
-            full = self._warning_count(_ARENA_FULL)
-            try:
-                kern.python_loop(self.model, self.data, self._ctx, self.n_substeps)
-            except mujoco.FatalError:
-                self._needs_reset = True  # the step stopped half-way: MjData is inconsistent
-                raise
-            if self._warning_count(_ARENA_FULL) != full:  # one text: Python's filter shows it once
-                warnings.warn(
-                    "MuJoCo ran out of arena memory for constraints and left some out: contacts "
-                    "may have been missed (how often: env.unwrapped.data.warning[mujoco."
-                    "mjtWarning.mjWARN_CNSTRFULL].number, and mjWARN_CONTACTFULL); increase "
-                    "<size memory> in the model",
-                    RuntimeWarning,
-                    stacklevel=2,
-                )
-        obs = self._obs
-        (speed_max, force_max, ratio_max, contact_max, unstable, n_done, dist, reward_dist,
-         reward_rate, reward, cost, success) = _STEP_STATS(self._stats.tolist())  # fmt: skip
-        n_speed, n_force, n_limit, n_contact, n_invalid = self._counts.tolist()  # ints
-        unstable, invalid = bool(unstable), bool(n_invalid)
-        violations = {  # VIOLATIONS spelt out (its order is checked at import)
-            "speed": n_speed,
-            "force": n_force,
-            "joint_limit": n_limit,
-            "contact": n_contact,
-            "invalid_action": n_invalid,
-        }
-        info: dict[str, Any] = {
-            "ee_pos": self._obs_ee.copy(),
-            "ee_speed_max": speed_max,
-            "force_max": force_max,
-            "force_ratio_max": ratio_max,
-            "contact_force_max": contact_max,
-            "command": self._command.copy(),
-            "proxy": self._proxy.copy(),
-            "goal": self._goal.copy(),
-            "distance": dist,
-            "reward_dist": reward_dist,
-            "reward_action_rate": reward_rate,
-            "cost": cost,
-            "violations": violations,
-            "invalid_action": invalid,
-            "sim_unstable": unstable,
-            "is_success": success != 0.0,
-        }
-        if record:
-            k = int(n_done)  # k < n_substeps if the simulation diverged
-            info["substeps"] = {"time": t0 + self.model.opt.timestep * np.arange(k)}
-            for key, cols in kern.record_fields(2).items():
-                info["substeps"][key] = self._rec[:k, cols].copy()
-        if unstable:
-            self._needs_reset = True
+        shield.run()
+        stats = shield.stats.tolist()
+        info = shield.info_of(stats, t0)
+        dist, reward_dist, reward_rate, reward, success = _TASK_STATS(stats)
+        info["ee_pos"] = self._obs_ee.copy()
+        info["goal"] = self._goal.copy()
+        info["distance"] = dist
+        info["reward_dist"] = reward_dist
+        info["reward_action_rate"] = reward_rate
+        info["invalid_action"] = info["violations"]["invalid_action"] != 0
+        info["is_success"] = success != 0.0
         if self.render_mode == "human":
             self.render()
-        return obs.copy(), reward, unstable, False, info
+        return self._obs.copy(), reward, info["sim_unstable"], False, info
 
     def _draw_noise(self) -> None:
         """This step's encoder noise, one draw per tick and joint from ``np_random``."""
-        self._noise[:] = self.np_random.normal(0.0, self._sensor_noise, self._noise.shape)
+        noise = self.shield.noise
+        noise[:] = self.np_random.normal(0.0, self.shield.sensor_noise, noise.shape)
 
     # ---------------------------------------------------------------------------- render
     def render(self) -> np.ndarray | None:
@@ -1312,3 +1118,6 @@ class VBPSMCArmEnv(FaultHooks, gym.Env[np.ndarray, np.ndarray]):
         if self._viewer is not None:  # pragma: no cover
             self._viewer.close()
             self._viewer = None
+
+
+__all__ = ["ArmConfig", "PythonLoopWarning", "VBPSMCArmEnv"]

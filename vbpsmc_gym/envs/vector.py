@@ -45,7 +45,7 @@ from numba.extending import intrinsic
 
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.envs import _kernels as kern
-from vbpsmc_gym.envs.arm import PythonLoopWarning, VBPSMCArmEnv, _as_action
+from vbpsmc_gym.envs.arm import _VECTOR_ONLY, PythonLoopWarning, VBPSMCArmEnv, _as_action
 from vbpsmc_gym.layouts import CTX, OBS, STATS, VIOLATIONS, rows
 
 
@@ -305,13 +305,12 @@ class VBPSMCArmVectorEnv(VectorEnv):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", PythonLoopWarning)
             first = VBPSMCArmEnv(**env_kwargs)
-        first._in_vector = True
         if first.python_loop_reason is not None:
             first.close()
-            first._decide_loop(stacklevel=2)  # raises the ValueError naming the reason
+        first.shield.require_compiled(_VECTOR_ONLY)  # raises the ValueError naming the reason
         self.envs = [first] + [VBPSMCArmEnv(**env_kwargs) for _ in range(self.num_envs - 1)]
-        for env in self.envs:
-            env._in_vector = True
+        for env in self.envs[1:]:
+            env.shield.require_compiled(_VECTOR_ONLY)
         # Each arm's event wrappers, outermost first (their hooks run in that order before
         # the step and in reverse after it, as nested wrappers' steps would).
         self.faults = faults
@@ -355,7 +354,8 @@ class VBPSMCArmVectorEnv(VectorEnv):
         # 1: the serial loop.
         self._threads = min(n, numba.config.NUMBA_NUM_THREADS)
         # Each arm re-binds its context row if its servo, arrays or data were replaced.
-        self._bind_checks = [env._bind_if_stale for env in self.envs]
+        self._bind_checks = [env.shield._bind_if_stale for env in self.envs]
+        self._shields = [env.shield for env in self.envs]
 
     def __getstate__(self) -> dict[str, Any]:
         """Not picklable: the arms' arrays are rows of the vector env's (copies would split)."""
@@ -426,16 +426,17 @@ class VBPSMCArmVectorEnv(VectorEnv):
         if actions.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
         envs = self.envs
-        for env in envs:  # each arm's check_timestep(), inlined as in its step()
-            if env._opt.timestep != env._tick:
-                env.check_timestep()
+        shields = self._shields
+        for shield in shields:  # each arm's check_timestep(), inlined as in its step()
+            if shield._opt.timestep != shield._tick:
+                shield.check_timestep()
         stepping = ~self._autoreset
         reset_infos: dict[int, dict[str, Any]] = {}
         # np.count_nonzero: ndarray.any() goes through Python and costs ~1 us a call here.
         if np.count_nonzero(self._autoreset):
             for i in np.flatnonzero(self._autoreset):
                 _, reset_infos[i] = self._reset_env(int(i), None, None)  # obs: its row of _obs
-        if any(map(_NEEDS_RESET, envs)):  # an env that diverged and was not reset
+        if any(map(_NEEDS_RESET, shields)):  # an env that diverged and was not reset
             raise RuntimeError("call reset() before step()")
 
         # The compiled step clips, maps and checks every arm's action, as the single env's
@@ -449,9 +450,9 @@ class VBPSMCArmVectorEnv(VectorEnv):
                     action = event.before_step(action)
                 self._act_in[i] = action
         e0 = envs[0]
-        if any(map(_SENSOR_NOISE, envs)):  # the encoders' noise of this step (0: none)
+        if any(map(_SENSOR_NOISE, shields)):  # the encoders' noise of this step (0: none)
             for env, s in zip(envs, stepping.tolist(), strict=True):
-                if s and env._sensor_noise > 0:
+                if s and env.shield._sensor_noise > 0:
                     env._draw_noise()  # into its row of self._noise
         for bind_if_stale in self._bind_checks:
             bind_if_stale()
@@ -471,7 +472,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         )  # fmt: skip
         if np.count_nonzero(terminated):  # diverged: the arm must be reset
             for i in np.flatnonzero(terminated):
-                envs[i]._needs_reset = True
+                shields[i]._needs_reset = True
         faults: dict[str, np.ndarray] = {}
         if events[0]:
             faults = {event.name: np.zeros(self.num_envs, np.bool_) for event in events[0]}
@@ -570,7 +571,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
         than ``n_substeps`` (``_kernels.N_DONE``); the rest of its record is the last step's.
         """
         e0 = self.envs[0]
-        rec = np.array([env._rec for env in self.envs])
+        rec = np.array([shield._rec for shield in self._shields])
         rec[~mask] = 0.0
         dt, k = e0.model.opt.timestep, e0.n_substeps
         fields = kern.record_fields(2)
