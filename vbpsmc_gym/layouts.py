@@ -51,6 +51,9 @@ def offsets(fields: Sequence[tuple[str, int]]) -> tuple[dict[str, slice], int]:
 #: :data:`vbpsmc_gym.servos.SERVOS` has these names, in this order; the compiled dispatch
 #: (:func:`vbpsmc_gym.servos.kernels.tick`) raises for any other id.
 LAW = rows("Laws", ("pid", "psmc", "vbpsmc"))
+#: The law id of a servo whose tick is a compiled function of its own (``Servo.kernel``, made
+#: by :func:`vbpsmc_gym.servos.compiled_law`), which the loop calls through its address.
+EXTERNAL_LAW = len(LAW)
 #: Rows of a servo's parameter matrix: the paper's gains per coordinate (``inf``: no bound).
 PARAM = rows("ParamRows", ("K", "B", "L", "T", "F", "H", "V"))
 #: Rows of a servo's state: ``a(k-1)``, ``∇a(k-1)``, ``p(k-1)``, ``p_d(k-1)``.
@@ -133,7 +136,8 @@ OBS_SLICES, N_OBS = offsets(
 OBS = namedtuple("Observation", OBS_SLICES)(*(s.start for s in OBS_SLICES.values()))
 
 #: What one env step's loop works on (:class:`Loop`): ``fn_step1``, ``fn_step2``: MuJoCo's C
-#: functions; ``model``, ``data``: their structs; ``n_sub``: ticks per step; ``law``, ``axis``,
+#: functions; ``model``, ``data``: their structs; ``n_sub``: ticks per step; ``law`` (and
+#: ``law_fn``, the address of an external law's kernel, :data:`EXTERNAL_LAW`; else 0), ``axis``,
 #: ``joint_space``, ``record``, ``noisy``: switches; ``has_task``: whether the reach task's action
 #: map, observation and terms run too (the arm; a bare shield: no); ``site``, ``sensor_adr``: the
 #: end effector and the contact sensor (-1: none); ``warnings0``: MuJoCo's divergence warnings at
@@ -149,12 +153,12 @@ OBS = namedtuple("Observation", OBS_SLICES)(*(s.start for s in OBS_SLICES.values
 #: values of them (``contact_bit``/``contact_own``, ``constraint_bit``/``constraint_own``, int32),
 #: and ``cons``: whether the step switches the constraint stage too.
 LOOP_FIELDS = (
-    "fn_step1", "fn_step2", "model", "data", "n_sub", "law", "axis", "joint_space", "record",
-    "noisy", "has_task", "site", "sensor_adr", "warnings0", "params", "state", "out", "cmd", "p",
-    "xpos", "xanchor", "xaxis", "qpos", "qvel", "ctrl", "index", "cfg", "stats", "jac", "rec",
-    "rec_cols", "noise", "sensor", "warn", "warn_ids", "goal", "action", "act_in", "obs_low",
-    "obs_high", "obs", "proxy", "counts", "flags", "mocap", "home", "limits", "contact_bit",
-    "contact_own", "cons", "constraint_bit", "constraint_own",
+    "fn_step1", "fn_step2", "model", "data", "n_sub", "law", "law_fn", "axis", "joint_space",
+    "record", "noisy", "has_task", "site", "sensor_adr", "warnings0", "params", "state", "out",
+    "cmd", "p", "xpos", "xanchor", "xaxis", "qpos", "qvel", "ctrl", "index", "cfg", "stats", "jac",
+    "rec", "rec_cols", "noise", "sensor", "warn", "warn_ids", "goal", "action", "act_in",
+    "obs_low", "obs_high", "obs", "proxy", "counts", "flags", "mocap", "home", "limits",
+    "contact_bit", "contact_own", "cons", "constraint_bit", "constraint_own",
 )  # fmt: skip
 #: The loop's arrays, scalars and switches by name, as the compiled kernels receive them.
 Loop = namedtuple("Loop", LOOP_FIELDS)

@@ -192,7 +192,7 @@ def tick(lp, i):  # pragma: no cover - compiled
             else:
                 for j in range(n):
                     p[j] += jacp[j, k] * dq
-    servo_tick(lp.law, lp.axis, lp.params, st, lp.cmd, p, out)
+    servo_tick(lp.law, lp.law_fn, lp.axis, lp.params, st, lp.cmd, p, out)
     power = cfg[CFG.power, 0]
     for k in range(nj):
         if lp.joint_space:
@@ -426,6 +426,7 @@ def loop_of(c):  # pragma: no cover - compiled
         data=c[CTX.data],
         n_sub=c[CTX.n_sub],
         law=c[CTX.law],
+        law_fn=c[CTX.law_fn],
         axis=c[CTX.axis] != 0,
         joint_space=c[CTX.joint_space] != 0,
         record=c[CTX.record] != 0,
@@ -530,7 +531,8 @@ def loop_columns(model: Any, data: Any, servo: Any) -> tuple[dict[str, Any], dic
     values = {
         "warn": warn.ctypes.data, "fn_step1": _mjcall.STEP1, "fn_step2": _mjcall.STEP2,
         "model": model._address, "data": data._address, "law": servo.law,
-        "axis": servo.axis_norm, "n_site": model.nsite, "n_jnt": model.njnt, "n_q": model.nq,
+        "law_fn": servo.kernel_address, "axis": servo.axis_norm, "n_site": model.nsite,
+        "n_jnt": model.njnt, "n_q": model.nq,
         "n_v": model.nv, "n_u": model.nu, "n_sens": model.nsensordata, "n_warn": len(warn),
     }  # fmt: skip
     return arrays, values

@@ -4,14 +4,16 @@
 * :class:`PSMC`, eq. (29);
 * :class:`VBPSMC`, eq. (28);
 
-sharing :func:`sat` (eq. 3). :func:`make_servo` builds one by name.
+sharing :func:`sat` (eq. 3). :func:`make_servo` builds one by name. A law of one's own
+(a ``Servo`` subclass whose ``kernel`` is made by :func:`compiled_law`) joins them with
+:func:`register_servo` and then runs wherever they do, compiled (``docs/extending.md``).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from vbpsmc_gym.layouts import LAW
+from vbpsmc_gym.layouts import EXTERNAL_LAW, LAW
 from vbpsmc_gym.servos.base import (
     PAPER_GAINS,
     PIDConfig,
@@ -19,28 +21,61 @@ from vbpsmc_gym.servos.base import (
     Servo,
     VBPSMCConfig,
 )
+from vbpsmc_gym.servos.kernels import compiled_law, is_law_kernel
 from vbpsmc_gym.servos.pid import PID
 from vbpsmc_gym.servos.psmc import PSMC
 from vbpsmc_gym.servos.sat import sat
 from vbpsmc_gym.servos.vbpsmc import VBPSMC
 
-#: The servo laws by name; each one's compiled law id is its name's in :data:`LAW`.
+#: The servo laws by name; each built-in one's compiled law id is its name's in :data:`LAW`
+#: (:func:`register_servo` adds others).
 SERVOS: dict[str, type[Servo]] = {cls.name: cls for cls in (PID, PSMC, VBPSMC)}
 if any(getattr(LAW, name, None) != cls.law for name, cls in SERVOS.items()):  # pragma: no cover
     raise ImportError("vbpsmc_gym.servos.SERVOS and vbpsmc_gym.layouts.LAW disagree")
 
 
 def check_law(servo: Servo) -> None:
-    """Raise ``ValueError`` unless ``servo``'s law has a compiled kernel (:data:`LAW`).
+    """Raise ``ValueError`` unless ``servo``'s law has a compiled kernel.
 
-    The envs' compiled loops can run no other law; a ``Servo`` subclass of one's own must be
-    added as a built-in (``docs/extending.md``).
+    A built-in law (:data:`LAW`), or a law of one's own with its ``kernel``
+    (:func:`compiled_law`); the envs' compiled loops can run no other.
     """
-    if servo.law not in range(len(LAW)):
+    external = servo.law == EXTERNAL_LAW and is_law_kernel(servo.kernel)
+    if servo.law not in range(len(LAW)) and not external:
         raise ValueError(
             f"{type(servo).__name__} has law id {servo.law}, which no compiled kernel runs; "
-            f"the compiled laws: {dict(LAW._asdict())}"
+            f"the built-in laws: {dict(LAW._asdict())}, or a kernel of its own "
+            "(vbpsmc_gym.servos.compiled_law)"
         )
+
+
+def register_servo(name: str, cls: type[Servo]) -> None:
+    """Add the servo law ``cls`` to :data:`SERVOS` as ``name`` (``servo=name`` in the envs).
+
+    Its ``name`` becomes ``name``. The envs' default gains for it are their defaults for the
+    built-in laws, those of its ``Config``'s parameters.
+
+    Raises:
+        ValueError: For a name that is taken or not an identifier, a class registered already.
+        TypeError: Unless ``cls`` is a ``Servo`` subclass whose law has a compiled kernel (a
+            built-in law's, or its own ``kernel``).
+    """
+    if not isinstance(name, str) or not name.isidentifier():
+        raise ValueError(f"a servo's name must be an identifier, got {name!r}")
+    if name in SERVOS:
+        raise ValueError(f"servo name {name!r} is taken (by {SERVOS[name].__name__})")
+    if not (isinstance(cls, type) and issubclass(cls, Servo)):
+        raise TypeError(f"a servo law must be a Servo subclass, got {cls!r}")
+    if cls in SERVOS.values():
+        raise ValueError(f"{cls.__name__} is registered already, as {cls.name!r}")
+    external = cls.law == EXTERNAL_LAW and is_law_kernel(cls.kernel)
+    if cls.law not in range(len(LAW)) and not external:
+        raise TypeError(
+            f"{cls.__name__} has no compiled kernel: subclass a built-in law, or give it a "
+            "kernel = compiled_law(tick)"
+        )
+    cls.name = name
+    SERVOS[name] = cls
 
 
 def make_servo(name: str, **params: Any) -> Servo:
@@ -67,6 +102,8 @@ __all__ = [
     "Servo",
     "VBPSMCConfig",
     "check_law",
+    "compiled_law",
     "make_servo",
+    "register_servo",
     "sat",
 ]

@@ -19,7 +19,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from vbpsmc_gym.layouts import OUT, PARAM, STATE
+from vbpsmc_gym.layouts import EXTERNAL_LAW, OUT, PARAM, STATE
 from vbpsmc_gym.servos.sat import NORMS
 
 Gain = float | tuple[float, ...]
@@ -162,11 +162,31 @@ class Servo:
 
     Config: ClassVar[type[PIDConfig]] = PIDConfig
     #: The compiled kernel's law id (:data:`~vbpsmc_gym.layouts.LAW`); -1: none, and
-    #: ``step`` raises.
+    #: ``step`` raises. A class with a ``kernel`` has the external law id.
     law: ClassVar[int] = -1
+    #: A law of one's own: its compiled tick (:func:`~vbpsmc_gym.servos.compiled_law`).
+    kernel: ClassVar[Any] = None
     name: ClassVar[str] = ""
     #: Whether the law has a proxy velocity ``u*``, ``u`` (PID: NaN).
     proxy_velocity: ClassVar[bool] = True
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """A class defining a ``kernel`` runs it: its law id is the external one."""
+        super().__init_subclass__(**kwargs)
+        if cls.__dict__.get("kernel") is not None:
+            from vbpsmc_gym.servos.kernels import is_law_kernel
+
+            if not is_law_kernel(cls.kernel):
+                raise TypeError(
+                    f"{cls.__name__}.kernel must be made by vbpsmc_gym.servos.compiled_law, "
+                    f"got {cls.kernel!r}"
+                )
+            cls.law = EXTERNAL_LAW
+
+    @property
+    def kernel_address(self) -> int:
+        """The address of the law's own kernel (:attr:`kernel`), or 0 for a built-in law."""
+        return 0 if self.kernel is None else int(self.kernel.address)
 
     def __init__(self, config: PIDConfig | None = None, /, **params: Any) -> None:
         if config is None:
@@ -271,7 +291,8 @@ class Servo:
         from vbpsmc_gym.servos.kernels import step_rows
 
         pd2, p2 = self._check(p_d, "p_d"), self._check(p, "p")
-        step_rows(self.law, self.axis_norm, self.params, self.state, pd2, p2, self.out)
+        step_rows(self.law, self.kernel_address, self.axis_norm, self.params, self.state, pd2,
+                  p2, self.out)  # fmt: skip
         return self._view(self.out[:, OUT.f])
 
     def _view(self, rows: np.ndarray) -> np.ndarray:

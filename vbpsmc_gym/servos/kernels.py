@@ -1,22 +1,65 @@
-"""Compiled dispatch over the three laws, shared by ``Servo.step`` and the environments."""
+"""Compiled dispatch over the servo laws, shared by ``Servo.step`` and the environments.
+
+The built-in laws (:data:`~vbpsmc_gym.layouts.LAW`) are compiled into the dispatch; a law of
+one's own is a compiled function too (:func:`compiled_law`), which the dispatch calls through
+its address (:data:`~vbpsmc_gym.layouts.EXTERNAL_LAW`): in ``Servo.step``, the env's 1 kHz
+loop and the vector env alike, without leaving compiled code.
+"""
 
 from __future__ import annotations
 
-from numba import njit
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from llvmlite import ir
+from numba import carray, cfunc, njit, types
+from numba.extending import intrinsic
 
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
-from vbpsmc_gym.layouts import LAW
+from vbpsmc_gym.layouts import EXTERNAL_LAW, LAW, OUT, PARAM, STATE
 from vbpsmc_gym.servos.pid import pid_tick
 from vbpsmc_gym.servos.psmc import psmc_tick
 from vbpsmc_gym.servos.vbpsmc import vbpsmc_tick
 
+# The C signature of a law's kernel: void law(int64 axis, int64 n, double* params,
+# double* state, double* p_d, double* p, double* out), with params (7, n), state (4, n) and
+# out (4, n) row-major (PARAM, STATE, OUT) and p_d, p of n numbers.
+LAW_SIGNATURE = types.void(types.int64, types.int64, *(types.CPointer(types.float64),) * 5)
+N_PARAM, N_STATE, N_OUT = len(PARAM), len(STATE), len(OUT)
+# The kernels made by compiled_law, by address: only those may be called (and they stay alive).
+_KERNELS: dict[int, Any] = {}
+
+
+@intrinsic
+def _call_law(typingctx, fn, axis, n, prm, st, pd, p, out):  # pragma: no cover - compiled
+    """Call the kernel at address ``fn`` (:data:`LAW_SIGNATURE`) on the arrays' data."""
+    sig = types.void(types.int64, types.int64, types.int64, prm, st, pd, p, out)
+
+    def codegen(context, builder, signature, args):
+        dbl = ir.DoubleType().as_pointer()
+        i64 = ir.IntType(64)
+        data = [
+            builder.bitcast(context.make_array(ty)(context, builder, value).data, dbl)
+            for ty, value in zip(signature.args[3:], args[3:], strict=True)
+        ]
+        fnty = ir.FunctionType(ir.VoidType(), [i64, i64] + [dbl] * 5)
+        callee = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(callee, [args[1], args[2], *data])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
 
 @njit(cache=True, inline="always")
-def tick(law, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
+def tick(law, fn, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
     """One tick of law ``law`` (:data:`~vbpsmc_gym.layouts.LAW`) for one vector.
 
+    ``fn``: the address of an external law's kernel (``law`` = ``EXTERNAL_LAW``), else 0.
+    Every array is C-contiguous (the loop's, or rows of ``Servo``'s).
+
     Raises:
-        ValueError: For a law id with no compiled kernel (no fallback to another law).
+        ValueError: For a law id with no kernel (no fallback to another law).
     """
     if law == LAW.pid:
         pid_tick(axis, prm, st, pd, p, out)
@@ -24,12 +67,49 @@ def tick(law, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
         psmc_tick(axis, prm, st, pd, p, out)
     elif law == LAW.vbpsmc:
         vbpsmc_tick(axis, prm, st, pd, p, out)
+    elif law == EXTERNAL_LAW and fn != 0:
+        _call_law(fn, np.int64(1 if axis else 0), np.int64(p.shape[0]), prm, st, pd, p, out)
     else:
         raise ValueError("unknown servo law id (see vbpsmc_gym.layouts.LAW)")
 
 
 @njit(cache=True)
-def step_rows(law, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
+def step_rows(law, fn, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
     """One tick for every row of ``(m, n)`` inputs with ``(m, 4, n)`` state and outputs."""
     for i in range(p.shape[0]):
-        tick(law, axis, prm, st[i], pd[i], p[i], out[i])
+        tick(law, fn, axis, prm, st[i], pd[i], p[i], out[i])
+
+
+def compiled_law(law_tick: Callable[..., None]) -> Any:
+    """A servo law's kernel, from a numba ``@njit`` tick of the built-in laws' form.
+
+    ``law_tick(axis, prm, st, pd, p, out)``: ``axis`` (bool) whether bounds act per
+    coordinate; ``prm`` the gains ``(7, n)`` (rows :data:`~vbpsmc_gym.layouts.PARAM`); ``st``
+    the state ``(4, n)`` (:data:`~vbpsmc_gym.layouts.STATE`: it must leave ``p_prev`` and
+    ``pd_prev`` at ``p`` and ``pd``); ``pd``, ``p`` the command and the measured position; it
+    writes ``out`` ``(4, n)`` (:data:`~vbpsmc_gym.layouts.OUT`: ``f`` and the internal terms).
+    A ``Servo`` subclass holding the result as its ``kernel`` runs it in ``Servo.step`` and in
+    the envs' compiled loops (``docs/extending.md``).
+
+    Returns:
+        A numba ``cfunc`` of :data:`LAW_SIGNATURE` (compiled now; ``.address`` is its address).
+    """
+
+    def law(axis, n, prm, st, pd, p, out):  # pragma: no cover - compiled
+        law_tick(
+            axis != 0,
+            carray(prm, (N_PARAM, n)),
+            carray(st, (N_STATE, n)),
+            carray(pd, n),
+            carray(p, n),
+            carray(out, (N_OUT, n)),
+        )
+
+    kernel = cfunc(LAW_SIGNATURE)(law)
+    _KERNELS[kernel.address] = kernel
+    return kernel
+
+
+def is_law_kernel(kernel: Any) -> bool:
+    """Whether ``kernel`` was made by :func:`compiled_law` (so its signature is the loop's)."""
+    return kernel is not None and _KERNELS.get(getattr(kernel, "address", None)) is kernel
