@@ -99,8 +99,8 @@ class SB3VecEnv(VecEnv):
         obs, rewards = r.obs, r.rewards
         dones = r.terminated | r.truncated
         # One list per entry (_FLOAT_KEYS, _FLAG_KEYS, then the violations), one item per arm:
-        # whole blocks to lists, then rows picked (numpy's fancy index first cost 2.4 us more at
-        # 8 arms). The dicts are literals: dict(zip(keys, values)) per arm cost twice as much.
+        # whole blocks to lists, then rows picked (cheaper than numpy's fancy index first). The
+        # dicts are literals, cheaper than dict(zip(keys, values)) per arm (docs/speed.md).
         fl, flags = r.fl.tolist(), r.flags.tolist()
         cost, speed, force, dist = _FLOAT_ROWS(fl)
         success, unstable = _FLAG_ROWS(flags)

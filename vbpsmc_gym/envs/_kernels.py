@@ -488,7 +488,7 @@ def write_row(
     """Bind a context row: the addresses of ``arrays`` and the ``values``, by column name.
 
     Only arrays that are new since the last call (``held``: the row and each column's array)
-    have their address fetched (``.ctypes`` costs ~1 µs). The caller keeps every array alive
+    have their address fetched (``.ctypes`` is slow). The caller keeps every array alive
     as long as the row is used, and binds anew when one is replaced.
 
     Returns:

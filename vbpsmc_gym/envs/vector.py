@@ -73,11 +73,9 @@ def run_batch_parallel(active, table, threads):  # pragma: no cover - compiled
     their far ends. Every arm is claimed once, by an atomic flag: an owner stops at the first
     arm of its block that a helper took, a helper at the first arm already taken. So a thread
     that starts late (a worker that idled between steps) or arms that cost more (contacts)
-    do not hold the others up. Inside PPO (``train/ppo.py``, 2 cores, the kernels alternated
-    step by step in three 100k-step runs) the 8-arm call took 158-164 µs, against 179-197 µs
-    with fixed halves (numba's ``prange`` over the arms) and 163-186 µs with every arm to
-    whichever thread is free (no cache affinity); in a tight loop all three cost the same
-    within 4%.
+    do not hold the others up. Inside PPO this beat both fixed halves (numba's ``prange`` over
+    the arms) and every arm to whichever thread is free (no cache affinity); in a tight loop
+    all three cost the same (``docs/speed.md``, *The vector environment's threads*).
     Which thread steps an arm changes nothing in its numbers.
     """
     n = table.shape[0]
@@ -140,8 +138,8 @@ def _finish(  # pragma: no cover - compiled
     (:data:`FLAG_INFO`) and ``vec`` (end-effector position, command, proxy and goal, each
     ``(n, 2)``). Arms not stepping (reset instead) get zeros everywhere, as in
     ``SyncVectorEnv``; ``elapsed`` advances for the others. The caller allocates the outputs
-    (fresh every step: the infos hand out their rows); numba returning seven arrays cost
-    2.5 µs a call, most of it boxing them.
+    (fresh every step: the infos hand out their rows); numba returning seven arrays would box
+    each of them at every call.
     """
     n = stepping.shape[0]
     for e in range(n):
@@ -432,7 +430,7 @@ class VBPSMCArmVectorEnv(VectorEnv):
                 shield.check_timestep()
         stepping = ~self._autoreset
         reset_infos: dict[int, dict[str, Any]] = {}
-        # np.count_nonzero: ndarray.any() goes through Python and costs ~1 us a call here.
+        # np.count_nonzero: ndarray.any() goes through Python's reduction machinery, slower.
         if np.count_nonzero(self._autoreset):
             for i in np.flatnonzero(self._autoreset):
                 _, reset_infos[i] = self._reset_env(int(i), None, None)  # obs: its row of _obs
