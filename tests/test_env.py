@@ -911,6 +911,27 @@ def test_a_replaced_model_with_a_smaller_arena_switches_to_python(sized_model) -
     assert not env.shield.python_loop and env.python_loop_reason is None
 
 
+def test_a_model_replaced_before_the_first_step_has_its_arena_checked(sized_model) -> None:
+    from vbpsmc_gym.envs.arm import PythonLoopWarning
+
+    env = gym.make(ENV_ID).unwrapped  # not bound yet
+    env.model = mujoco.MjModel.from_xml_path(str(sized_model("1M")))
+    env.data = mujoco.MjData(env.model)
+    with pytest.warns(PythonLoopWarning, match="arena of 1048576 bytes") as caught:
+        env.reset(seed=0)
+    assert env.shield.python_loop and "planar_arm.xml" in env.python_loop_reason
+    assert all(w.filename == __file__ for w in caught)  # the warning names the caller's line
+
+
+def test_the_arena_warning_at_creation_names_the_callers_line(sized_model) -> None:
+    from vbpsmc_gym.envs.arm import PythonLoopWarning, VBPSMCArmEnv
+
+    path = str(sized_model("1M"))
+    with pytest.warns(PythonLoopWarning, match=f"sizes itself for {path}") as caught:
+        VBPSMCArmEnv(model_file=path)
+    assert [w.filename for w in caught] == [__file__]
+
+
 # A contact on an arena too small for it: MuJoCo's out-of-memory error ends the process inside
 # the compiled loop, and raises mujoco.FatalError in the Python one, which the env steps such
 # models with; constraints MuJoCo leaves out for want of memory are reported.

@@ -338,3 +338,44 @@ def test_a_missing_opengl_context_at_render_is_a_runtime_error(
         env.render()
     assert isinstance(err.value.__cause__, mujoco.FatalError)
     assert env._renderer is None
+
+
+# ----------------------------------------------------------- the arm on its shield (review)
+def test_force_bound_of_another_shape_is_refused_naming_it() -> None:
+    for bad in ([[10.0, 20.0]], np.ones((1, 2)), "abc", (1.0, 2.0, 3.0)):
+        with pytest.raises((ValueError, TypeError), match="force_bound must be a number or a pair"):
+            VBPSMCArmEnv(servo="psmc", servo_params={"norm": "axis"}, force_bound=bad)
+
+
+def test_a_shallow_copy_is_refused_as_it_would_share_the_shield() -> None:
+    import copy
+
+    env = VBPSMCArmEnv()
+    with pytest.raises(TypeError, match="deepcopy"):
+        copy.copy(env)
+    twin = copy.deepcopy(env)
+    twin.set_servo("pid")
+    assert type(env.servo).__name__ == "VBPSMC"  # the original keeps its own
+
+
+def test_a_divergence_on_replaced_data_is_reported() -> None:
+    # The baseline of MuJoCo's divergence warnings is the data's that the step runs on, not
+    # the one it replaced (which may carry warnings of its own).
+    env = VBPSMCArmEnv()
+    env.reset(seed=0)
+    env.data.warning[mujoco.mjtWarning.mjWARN_BADQVEL].number = 5
+    env.data = mujoco.MjData(env.model)
+    env.reset(seed=0)
+    env.data.qvel[:] = np.nan  # MuJoCo warns and resets its state at the next tick
+    *_, terminated, _, info = env.step(np.zeros(2, np.float32))
+    assert info["sim_unstable"] and terminated
+
+
+def test_data_of_another_model_is_refused_before_it_is_stepped() -> None:
+    env = VBPSMCArmEnv()
+    env.reset(seed=0)
+    bigger = mujoco.MjSpec.from_file(str(model_path()))
+    bigger.worldbody.add_body(name="extra", pos=[1, 1, 0]).add_geom(size=[0.01, 0, 0])
+    env.model = bigger.compile()  # the old data is 2 bodies short of it
+    with pytest.raises(ValueError, match="data is not the model's"):
+        env.step(np.zeros(2, np.float32))

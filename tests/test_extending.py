@@ -162,3 +162,41 @@ def test_register_servo_refuses_what_the_loops_cannot_run(registered: None) -> N
     env = gym.make("VBPSMCArm-v0", servo="loud_psmc_for_tests", servo_params={"F": 40.0})
     env.reset(seed=0)
     assert env.unwrapped.servo.config.F == 40.0 and env.unwrapped.force_bound[0] == 40.0
+
+
+@njit(cache=False)
+def refusing_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
+    """The saturated PD, raising for a command beyond 1 (a law's own check of its input)."""
+    if pd[0] > 1.0:
+        raise ValueError("command beyond 1")
+    sat_pd_tick(axis, prm, st, pd, p, out)
+
+
+class RefusingPD(SatPD):
+    kernel = compiled_law(refusing_tick)
+
+
+def test_a_law_that_raises_stops_the_step_instead_of_going_on(registered: None) -> None:
+    servo = RefusingPD(K=900.0, B=30.0, F=6.0, T=0.001)
+    servo.reset(np.zeros(2))
+    servo.step(np.array([0.5, 0.0]), np.zeros(2))
+    with pytest.raises(ValueError, match="kernel raised"):
+        servo.step(np.array([1.5, 0.0]), np.zeros(2))  # numba prints the law's own message
+    register_servo("refusing_pd_for_tests", RefusingPD)
+    env = gym.make("VBPSMCArm-v0", servo="refusing_pd_for_tests", space="joint").unwrapped
+    env.reset(seed=0)
+    env.step(np.zeros(2, np.float32))  # joint angles well below 1 rad: it runs
+    with pytest.raises(ValueError, match="kernel raised"):
+        env.step(np.ones(2, np.float32))  # the shoulder's full-scale command: 2.35 rad
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(2, np.float32))  # the step stopped half-way
+
+
+def test_a_kernel_set_on_an_instance_is_not_called(registered: None) -> None:
+    servo = SatPD(K=900.0, B=30.0, F=6.0, T=0.001)
+    servo.kernel = sat_pd_tick  # a plain function: its address would be a C signature unknown
+    assert servo.kernel_address == 0
+    with pytest.raises(ValueError, match="no compiled kernel"):
+        check_law(servo)
+    with pytest.raises(ValueError, match="unknown servo law"):
+        servo.step(np.zeros(2), np.zeros(2))

@@ -113,6 +113,7 @@ class Shield:
             with a smaller one (set by its ``<size>``) is stepped in Python, with a
             :class:`PythonLoopWarning`, since MuJoCo's out-of-memory error would end the
             process inside the compiled loop (0: no check).
+        model_file: The file the model was loaded from, named in that warning.
 
     Raises:
         ValueError: For an unknown name, a joint that is not a hinge or slide, a site or
@@ -141,6 +142,8 @@ class Shield:
         python_loop: bool = False,
         joint_types: Sequence[int] = (HINGE, SLIDE),
         arena_floor: int = 0,
+        model_file: str | None = None,
+        _stacklevel: int = 3,
     ) -> None:
         if not isinstance(model, mujoco.MjModel) or not isinstance(data, mujoco.MjData):
             raise TypeError("model and data must be a mujoco.MjModel and its mujoco.MjData")
@@ -202,13 +205,14 @@ class Shield:
         self._task: TaskColumns | None = None
         self._python_asked = bool(python_loop)
         self.arena_floor = int(arena_floor)
+        self.model_file = model_file
         #: Why this loop may not step in Python, if it may not (raised with the reason that
         #: would make it; a vector env's arms, stepped in one compiled call).
         self.compiled_only: str | None = None
         self._attach()
         self.python_loop_reason: str | None = None
         self.python_loop = False
-        self._decide_loop(stacklevel=3)
+        self._decide_loop(stacklevel=_stacklevel)
         self.set_servo(servo, servo_params)
 
     # ------------------------------------------------------------------------------ servo
@@ -245,13 +249,14 @@ class Shield:
         if arg is None:
             bound = servo.params[PARAM.F].copy()
         else:
+            what = "a number or a pair" if self.n == 2 else f"one number or {self.n} numbers"
             try:
-                bound = np.asarray(arg, np.float64).reshape(-1)
+                bound = np.asarray(arg, np.float64)
             except (TypeError, ValueError):
-                raise TypeError(f"force_bound must be a number or {self.n}, got {arg!r}") from None
-            if bound.size not in (1, self.n):
-                raise ValueError(f"force_bound must be one number or {self.n}, got {arg!r}")
-            bound = np.broadcast_to(bound, (self.n,)).copy()
+                raise TypeError(f"force_bound must be {what}, got {arg!r}") from None
+            if bound.ndim > 1 or bound.size not in (1, self.n):
+                raise ValueError(f"force_bound must be {what}, got {arg!r}")
+            bound = np.broadcast_to(bound.reshape(-1), (self.n,)).copy()
         if np.any(~(bound > 0)):
             raise ValueError(f"force_bound must be positive, got {arg!r}")
         if servo.axis_norm is False and np.any(bound != bound[0]):
@@ -290,8 +295,8 @@ class Shield:
         p0 = self.measure()
         self._command[:] = p0
         self.servo.reset(p0)
-        self._warnings0 = self._warning_count()
         self._bind_if_stale()
+        self._warnings0 = self._warning_count()  # of the data just bound
         self._ctx[CTX.warnings0] = self._warnings0
         self._needs_reset = False
         return p0
@@ -325,10 +330,10 @@ class Shield:
         if self._sensor_noise > 0.0:
             self.noise[:] = self.rng.normal(0.0, self._sensor_noise, self.noise.shape)
         t0 = self.data.time
-        self._bind_if_stale()
         # The divergence baseline is taken anew at every step: MuJoCo's reset after a divergence
-        # zeroes its counters, and data may have been reset outside the shield.
-        self._ctx[CTX.warnings0] = self._warning_count()
+        # zeroes its counters, and data may have been reset outside the shield. (A binding in
+        # run() writes it too.)
+        self._warnings0 = self._ctx[CTX.warnings0] = self._warning_count()
         self.run()
         info = self.info_of(self.stats.tolist(), t0)
         del info["violations"]["invalid_action"]  # the shield takes no actions
@@ -342,15 +347,20 @@ class Shield:
 
         Raises:
             mujoco.FatalError: From MuJoCo, in the Python loop (the shield needs a reset).
+            ValueError: Where a servo law's own kernel raised (the shield needs a reset).
         """
         self._bind_if_stale()
         if not self.python_loop:
-            kern.run_row(self._ctx)
+            try:
+                kern.run_row(self._ctx)
+            except ValueError:  # a servo law's kernel raised: the step stopped half-way
+                self._needs_reset = True
+                raise
             return
         full = self._warning_count(_ARENA_FULL)
         try:
             kern.python_loop(self.model, self.data, self._ctx, self.n_substeps)
-        except mujoco.FatalError:
+        except (mujoco.FatalError, ValueError):
             self._needs_reset = True  # the step stopped half-way: MjData is inconsistent
             raise
         if self._warning_count(_ARENA_FULL) != full:  # one text: Python's filter shows it once
@@ -418,7 +428,7 @@ class Shield:
 
     def _warning_count(self, ids: Sequence[int] = DIVERGENCE_WARNINGS) -> int:
         """How often MuJoCo has raised the warnings ``ids`` (default: the divergence ones)."""
-        number = self._warning_number
+        number = self._data.warning.number  # the current data's, bound or not yet
         return sum(int(number[w]) for w in ids)
 
     # ------------------------------------------------------------------ the fault hooks
@@ -498,13 +508,16 @@ class Shield:
         elif model.narena < self.arena_floor:
             reason = (
                 f"the model's <size> gives MuJoCo an arena of {model.narena} bytes, less than "
-                f"the {self.arena_floor} it sizes itself for the model without them"
+                f"the {self.arena_floor} it sizes itself for {self.model_file or 'the model'}"
             )
+        elif self._python_asked:
+            reason = "python_loop=True"
         else:
             reason = None
         if reason is not None and self.compiled_only is not None:
             raise ValueError(f"{reason}: {self.compiled_only}")
-        if reason is not None and reason != self.python_loop_reason:
+        self._decided_for = model
+        if reason is not None and reason != self.python_loop_reason and not self._python_asked:
             warnings.warn(
                 f"{reason}: the servo steps its 1 kHz loop in Python, about 2.7x slower, "
                 "where MuJoCo's errors (such as running out of arena memory) raise "
@@ -515,7 +528,7 @@ class Shield:
                 stacklevel=stacklevel,
             )
         self.python_loop_reason = reason
-        self.python_loop = self._python_asked or reason is not None
+        self.python_loop = reason is not None
 
     def require_compiled(self, why: str) -> None:
         """Refuse the Python loop from now on: ``ValueError`` with ``why`` where it would run.
@@ -561,14 +574,14 @@ class Shield:
         self._bind()
 
     # What points into MjData's memory or holds addresses: derived anew, never pickled.
-    _DERIVED = ("_ctx", "_held", "_bound", "_warning_number", "_opt", "_task")
+    _DERIVED = ("_ctx", "_held", "_bound", "_decided_for", "_opt", "_task")
 
     def _attach(self) -> None:
         """A fresh context row and views (at creation and unpickling); bound at first use."""
         self._ctx = np.zeros(len(CTX), dtype=np.int64)
         self._held: dict[Any, Any] = {}
         self._bound: tuple[Any, ...] = (None,) * 6
-        self._warning_number = self._data.warning.number
+        self._decided_for = self._model  # the model whose arena chose the loop
         self._opt = self._model.opt  # for the tasks' check of the timestep at every step
         self._task = None
 
@@ -576,7 +589,7 @@ class Shield:
         """Pickling and ``copy.deepcopy``: everything but the addresses (a task re-attaches)."""
         return {k: v for k, v in self.__dict__.items() if k not in self._DERIVED}
 
-    def __copy__(self) -> Shield:
+    def __copy__(self) -> Any:
         """Refused: a shallow copy would step the same arrays and MjData as the original."""
         raise TypeError("a Shield cannot be copied shallowly; use copy.deepcopy")
 
@@ -607,13 +620,13 @@ class Shield:
         at freed memory.
         """
         model, data, servo = self._model, self._data, self.servo
-        if model is not self._bound[5] and self._bound[5] is not None:
+        if model is not self._decided_for:
             self._decide_loop(stacklevel=6)  # before the row changes: a refusal keeps it
-        if data is not self._bound[4]:
-            if (data.qpos.shape, data.ctrl.shape) != ((model.nq,), (model.nu,)):
+        if data is not self._bound[4] or model is not self._bound[5]:
+            if _sizes_of(data) != _sizes_of(model):  # MuJoCo would step past its arrays
                 raise ValueError("data is not the model's (mujoco.MjData(model))")
-            self._warning_number = data.warning.number
         self.check_timestep()
+        check_law(servo)  # also one assigned to .servo directly
         rec = self._rec if self.record_substeps else self._no_rec
         arrays, values = kern.loop_columns(model, data, servo)
         arrays.update({
@@ -692,6 +705,16 @@ def checked_servo(
         raise ValueError(f"servo gains are for {new.config.n} coordinates; the loop has {n}")
     new.reset(np.zeros(n))  # allocate; a reset at the robot's state follows
     return new
+
+
+def _sizes_of(obj: mujoco.MjModel | mujoco.MjData) -> tuple[int, ...]:
+    """The sizes that a model and its data share (of the arrays the step touches)."""
+    if isinstance(obj, mujoco.MjModel):
+        return (obj.nq, obj.nv, obj.na, obj.nu, obj.nbody, obj.njnt, obj.ngeom, obj.nsite,
+                obj.nmocap, obj.nsensordata)  # fmt: skip
+    return (obj.qpos.size, obj.qvel.size, obj.act.size, obj.ctrl.size, len(obj.xpos),
+            len(obj.xanchor), len(obj.geom_xpos), len(obj.site_xpos), len(obj.mocap_pos),
+            obj.sensordata.size)  # fmt: skip
 
 
 def _no_task(n: int) -> dict[str, np.ndarray]:

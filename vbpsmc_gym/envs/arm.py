@@ -511,11 +511,14 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self.shield = Shield(
             model, mujoco.MjData(model), joints=JOINTS, actuators=JOINTS, site=SITE,
             space=space, dims=2, servo=first, n_substeps=int(n_sub), speed_limit=speed_limit,
-            speed_tolerance=speed_tolerance, force_bound=self._force_bound_for(first),
+            speed_tolerance=speed_tolerance, force_bound=force_bound,
             record_substeps=config.record_substeps, contact_sensor="obstacle_contact",
             joint_types=(HINGE,),
             arena_floor=model.narena if model_file is None else _arena_floor(path, model),
+            model_file=path, _stacklevel=4,
         )  # fmt: skip
+        if force_bound is None:  # PID's default bound is the space's F (_force_bound_for)
+            self.shield.set_servo(first, force_bound=self._force_bound_for(first))
         cfg = self.shield.cfg  # the reach task's rows: the action map and the reward's terms
         low, high = self.workspace
         cfg[CFG.cmd_low], cfg[CFG.cmd_half] = low, (high - low) / 2
@@ -627,6 +630,10 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         }  # fmt: skip
         self._obs_ee = self._obs[OBS_SLICES["ee_pos"]]
         return arrays, values
+
+    def __copy__(self) -> Any:
+        """Refused: a shallow copy would share the shield (its servo, model and data)."""
+        raise TypeError("a VBPSMCArmEnv cannot be copied shallowly; use copy.deepcopy")
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: everything but the views and the renderer."""
@@ -1017,14 +1024,6 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if "goal" in options:
             goal = self._checked_goal(options["goal"], "options['goal']")
         return q, goal
-
-    def _info_reset(self) -> dict[str, Any]:
-        return {
-            "ee_pos": self.data.site_xpos[self._site_id, :2].copy(),
-            "goal": self._goal.copy(),
-            "command": self._command.copy(),
-            "distance": float(np.linalg.norm(self.data.site_xpos[self._site_id, :2] - self._goal)),
-        }
 
     def _info_reset(self) -> dict[str, Any]:
         return {

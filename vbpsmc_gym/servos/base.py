@@ -185,8 +185,14 @@ class Servo:
 
     @property
     def kernel_address(self) -> int:
-        """The address of the law's own kernel (:attr:`kernel`), or 0 for a built-in law."""
-        return 0 if self.kernel is None else int(self.kernel.address)
+        """The address of the law's own kernel (:attr:`kernel`), or 0 for a built-in law.
+
+        Also 0 for a kernel not made by :func:`~vbpsmc_gym.servos.compiled_law` (one set on an
+        instance): the dispatch then refuses the law instead of calling an unknown signature.
+        """
+        from vbpsmc_gym.servos.kernels import is_law_kernel
+
+        return int(self.kernel.address) if is_law_kernel(self.kernel) else 0
 
     def __init__(self, config: PIDConfig | None = None, /, **params: Any) -> None:
         if config is None:

@@ -22,10 +22,11 @@ from vbpsmc_gym.servos.pid import pid_tick
 from vbpsmc_gym.servos.psmc import psmc_tick
 from vbpsmc_gym.servos.vbpsmc import vbpsmc_tick
 
-# The C signature of a law's kernel: void law(int64 axis, int64 n, double* params,
+# The C signature of a law's kernel: int64 law(int64 axis, int64 n, double* params,
 # double* state, double* p_d, double* p, double* out), with params (7, n), state (4, n) and
-# out (4, n) row-major (PARAM, STATE, OUT) and p_d, p of n numbers.
-LAW_SIGNATURE = types.void(types.int64, types.int64, *(types.CPointer(types.float64),) * 5)
+# out (4, n) row-major (PARAM, STATE, OUT) and p_d, p of n numbers; it returns 0, or 1 where
+# the tick raised (a C function cannot raise: the dispatch raises instead).
+LAW_SIGNATURE = types.int64(types.int64, types.int64, *(types.CPointer(types.float64),) * 5)
 N_PARAM, N_STATE, N_OUT = len(PARAM), len(STATE), len(OUT)
 # The kernels made by compiled_law, by address: only those may be called (and they stay alive).
 _KERNELS: dict[int, Any] = {}
@@ -33,8 +34,13 @@ _KERNELS: dict[int, Any] = {}
 
 @intrinsic
 def _call_law(typingctx, fn, axis, n, prm, st, pd, p, out):  # pragma: no cover - compiled
-    """Call the kernel at address ``fn`` (:data:`LAW_SIGNATURE`) on the arrays' data."""
-    sig = types.void(types.int64, types.int64, types.int64, prm, st, pd, p, out)
+    """Call the kernel at address ``fn`` (:data:`LAW_SIGNATURE`) on the arrays' data; its status."""
+    arrays = (prm, st, pd, p, out)
+    if not all(
+        isinstance(a, types.Array) and a.dtype == types.float64 and a.layout == "C" for a in arrays
+    ):
+        return None  # the kernel reads them as contiguous doubles: nothing else compiles
+    sig = types.int64(types.int64, types.int64, types.int64, *arrays)
 
     def codegen(context, builder, signature, args):
         dbl = ir.DoubleType().as_pointer()
@@ -43,10 +49,9 @@ def _call_law(typingctx, fn, axis, n, prm, st, pd, p, out):  # pragma: no cover 
             builder.bitcast(context.make_array(ty)(context, builder, value).data, dbl)
             for ty, value in zip(signature.args[3:], args[3:], strict=True)
         ]
-        fnty = ir.FunctionType(ir.VoidType(), [i64, i64] + [dbl] * 5)
+        fnty = ir.FunctionType(i64, [i64, i64] + [dbl] * 5)
         callee = builder.inttoptr(args[0], fnty.as_pointer())
-        builder.call(callee, [args[1], args[2], *data])
-        return context.get_dummy_value()
+        return builder.call(callee, [args[1], args[2], *data])
 
     return sig, codegen
 
@@ -59,7 +64,8 @@ def tick(law, fn, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
     Every array is C-contiguous (the loop's, or rows of ``Servo``'s).
 
     Raises:
-        ValueError: For a law id with no kernel (no fallback to another law).
+        ValueError: For a law id with no kernel (no fallback to another law), or an external
+            kernel that raised.
     """
     if law == LAW.pid:
         pid_tick(axis, prm, st, pd, p, out)
@@ -68,7 +74,9 @@ def tick(law, fn, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
     elif law == LAW.vbpsmc:
         vbpsmc_tick(axis, prm, st, pd, p, out)
     elif law == EXTERNAL_LAW and fn != 0:
-        _call_law(fn, np.int64(1 if axis else 0), np.int64(p.shape[0]), prm, st, pd, p, out)
+        axis_flag = np.int64(1 if axis else 0)
+        if _call_law(fn, axis_flag, np.int64(p.shape[0]), prm, st, pd, p, out) != 0:
+            raise ValueError("the servo law's kernel raised (see the message printed above)")
     else:
         raise ValueError("unknown servo law id (see vbpsmc_gym.layouts.LAW)")
 
@@ -89,21 +97,27 @@ def compiled_law(law_tick: Callable[..., None]) -> Any:
     ``pd_prev`` at ``p`` and ``pd``); ``pd``, ``p`` the command and the measured position; it
     writes ``out`` ``(4, n)`` (:data:`~vbpsmc_gym.layouts.OUT`: ``f`` and the internal terms).
     A ``Servo`` subclass holding the result as its ``kernel`` runs it in ``Servo.step`` and in
-    the envs' compiled loops (``docs/extending.md``).
+    the envs' compiled loops (``docs/extending.md``). Where the tick raises, ``Servo.step`` or
+    the env's step raises ``ValueError`` (numba prints the tick's own exception first; the env
+    then needs a reset).
 
     Returns:
         A numba ``cfunc`` of :data:`LAW_SIGNATURE` (compiled now; ``.address`` is its address).
     """
 
     def law(axis, n, prm, st, pd, p, out):  # pragma: no cover - compiled
-        law_tick(
-            axis != 0,
-            carray(prm, (N_PARAM, n)),
-            carray(st, (N_STATE, n)),
-            carray(pd, n),
-            carray(p, n),
-            carray(out, (N_OUT, n)),
-        )
+        try:
+            law_tick(
+                axis != 0,
+                carray(prm, (N_PARAM, n)),
+                carray(st, (N_STATE, n)),
+                carray(pd, n),
+                carray(p, n),
+                carray(out, (N_OUT, n)),
+            )
+        except Exception:  # a C function cannot raise: the status says it, the dispatch raises
+            return 1
+        return 0
 
     kernel = cfunc(LAW_SIGNATURE)(law)
     _KERNELS[kernel.address] = kernel
