@@ -24,7 +24,7 @@ from vbpsmc_gym import compare, metrics
 from vbpsmc_gym.faults import CommandSpike, PowerLoss
 
 ENV_ID = "VBPSMCArm-v0"
-SERVOS = ("pid", "psmc", "vbpsmc")
+SERVOS = compare.SERVO_NAMES  # every built-in law: the paper's and the baselines
 FAULTS = ("none", "power_loss")
 SEEDS = 2
 PNG = b"\x89PNG\r\n\x1a\n"

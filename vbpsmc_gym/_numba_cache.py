@@ -35,6 +35,8 @@ KERNEL_SOURCES = (
     "servos/pid.py",
     "servos/psmc.py",
     "servos/vbpsmc.py",
+    "servos/pid_sat.py",
+    "servos/cascade.py",
     "servos/kernels.py",
     "envs/_mjcall.py",
     "envs/_kernels.py",

@@ -41,8 +41,22 @@ DEFAULT_FAULTS = ("none", "command_spike", "power_loss", "contact")
 POLICIES = ("aggressive", "random")
 #: Events with a time window (the others last the whole episode).
 WINDOW_EVENTS = ("command_spike", "power_loss")
-LABELS = {"pid": "PID", "psmc": "PSMC", "vbpsmc": "VB-PSMC"}
-COLOURS = {"pid": "tab:red", "psmc": "tab:orange", "vbpsmc": "tab:blue"}
+#: The paper's laws, whose claims the report checks; the others are baselines, compared
+#: with VB-PSMC metric by metric.
+PAPER_SERVOS = ("pid", "psmc", "vbpsmc")
+LABELS = {"pid": "PID", "psmc": "PSMC", "vbpsmc": "VB-PSMC", "pid_sat": "PID+sat",
+          "slew_pid": "slew PID", "cascade": "cascade"}  # fmt: skip
+COLOURS = {"pid": "tab:red", "psmc": "tab:orange", "vbpsmc": "tab:blue", "pid_sat": "tab:purple",
+           "slew_pid": "tab:green", "cascade": "tab:brown"}  # fmt: skip
+#: The metrics on which the report compares each baseline with VB-PSMC (lower is better), and
+#: the faults where each one says something.
+BASELINE_METRICS = {
+    "time_over_speed_limit": ("time over the speed limit", "s", None),
+    "max_ee_speed": ("peak speed", "m/s", None),
+    "overshoot_mm": ("overshoot", "mm", ("power_loss", "command_spike")),
+    "contact_force_5ms": ("impact force", "N", ("contact",)),
+    "episode_cost": ("episode cost", "steps", None),
+}
 
 #: Columns of episodes.csv (after servo, fault, seed, episode) and their units.
 METRICS: dict[str, str] = {
@@ -370,7 +384,7 @@ def markdown_table(summary: list[dict[str, Any]], space: str = "task") -> str:
     head = ["fault", "servo", *[f"{c} [{unit[c]}]" for c in REPORT_COLUMNS]]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s in summary:
-        cells = [s["fault"], LABELS.get(s["servo"], s["servo"])]
+        cells = [s["fault"], label(s["servo"])]
         for c in REPORT_COLUMNS:
             if c in BINARY and math.isfinite(s[f"{c}_mean"]):
                 cell = f"{s[f'{c}_mean']:.3f} [{s[f'{c}_lo']:.3f}, {s[f'{c}_hi']:.3f}]"
@@ -395,6 +409,63 @@ def _by(summary: list[dict[str, Any]], fault: str) -> dict[str, dict[str, Any]]:
     return {s["servo"]: s for s in summary if s["fault"] == fault}
 
 
+def label(servo: str) -> str:
+    """The servo's name in tables and plots (its registry name for a law of one's own)."""
+    return LABELS.get(servo, servo)
+
+
+def colour(servo: str) -> str:
+    """The servo's colour in the plots (grey for a law of one's own)."""
+    return COLOURS.get(servo, "tab:gray")
+
+
+def is_baseline(servo: str) -> bool:
+    """Whether the servo is not one of the paper's laws (drawn hatched or dashed)."""
+    return servo not in PAPER_SERVOS
+
+
+def _pm(mean: float, ci: float) -> str:
+    """``mean ± ci`` in three significant digits (the mean alone where ``ci`` is NaN)."""
+    return f"{mean:.3g} ± {ci:.2g}" if math.isfinite(ci) else f"{mean:.3g}"
+
+
+def _baseline_claims(fault: str, g: dict[str, dict[str, Any]], space: str) -> list[str]:
+    """Each baseline against VB-PSMC on :data:`BASELINE_METRICS`, by their 95% intervals.
+
+    A baseline *matches* VB-PSMC on a metric where the two intervals overlap, else it is
+    lower (better) or higher (worse); a metric not measured in either is left out.
+    """
+    baselines = [s for s in g if is_baseline(s)]
+    if "vbpsmc" not in g or not baselines:
+        return []
+    ref = g["vbpsmc"]
+    out = []
+    for key, (what, unit, faults) in BASELINE_METRICS.items():
+        if faults is not None and fault not in faults:
+            continue
+        unit = units(space).get(key, unit) if key in METRICS else unit
+        mean, ci = ref[f"{key}_mean"], ref[f"{key}_ci95"]
+        if not math.isfinite(mean):
+            continue
+        parts = []
+        for b in baselines:
+            bm, bc = g[b][f"{key}_mean"], g[b][f"{key}_ci95"]
+            if not math.isfinite(bm):
+                continue
+            if not (math.isfinite(ci) and math.isfinite(bc)):  # measured in one episode
+                verdict = "one episode: not compared"
+            elif bm - bc > mean + ci:
+                verdict = "worse"
+            elif bm + bc < mean - ci:
+                verdict = "BETTER"
+            else:
+                verdict = "matches"
+            parts.append(f"{label(b)} {_pm(bm, bc)} ({verdict})")
+        if parts:
+            out.append(f"{what} [{unit}], VB-PSMC {_pm(mean, ci)}: " + ", ".join(parts))
+    return ["Baselines against VB-PSMC (lower is better; mean ± 95% CI): " + "; ".join(out) + "."]
+
+
 def _claims(
     fault: str, g: dict[str, dict[str, Any]], force_bound: np.ndarray, space: str = "task"
 ) -> list[str]:
@@ -408,33 +479,35 @@ def _claims(
     def m(servo: str, key: str) -> float:
         return g[servo][f"{key}_mean"] if servo in g else math.nan
 
-    bounded = [s for s in ("psmc", "vbpsmc") if s in g]
+    # Every law with a force bound F (PID has none).
+    bounded = [s for s in g if s in SERVOS and "F" in SERVOS[s].Config.param_names()]
     for s in bounded:
         # The env's own count of substeps over the bound (per joint in joint space, where the
         # norm of f may exceed the larger bound without any joint exceeding its own).
         over, n = g[s]["violation_force_sum"], g[s]["episodes"]
         verdict = "never exceeds" if over == 0 else f"EXCEEDS ({over} substeps over it)"
         out.append(
-            f"{LABELS[s]} {verdict} {_bound_text(force_bound, space)} in {n} episodes "
+            f"{label(s)} {verdict} {_bound_text(force_bound, space)} in {n} episodes "
             f"(largest ||f|| {g[s]['max_servo_force_max']:.1f} {unit})."
         )
-    if "vbpsmc" in g and len(g) > 1:
-        t = {s: m(s, "time_over_speed_limit") for s in g}
+    paper = {s: g[s] for s in PAPER_SERVOS if s in g}
+    if "vbpsmc" in paper and len(paper) > 1:
+        t = {s: m(s, "time_over_speed_limit") for s in paper}
         least = min(t, key=lambda s: t[s])
         verdict = "as the paper expects" if least == "vbpsmc" else "CONTRARY to the paper"
         out.append(
             "Time over the speed limit: "
-            + ", ".join(f"{LABELS[s]} {t[s]:.3f} s" for s in g)
-            + f"; {LABELS[least]} spends the least ({verdict})."
+            + ", ".join(f"{LABELS[s]} {t[s]:.3f} s" for s in paper)
+            + f"; of the paper's laws {LABELS[least]} spends the least ({verdict})."
         )
     if fault == "power_loss" and {"pid", "psmc", "vbpsmc"} <= set(g):
-        o = {s: m(s, "overshoot_mm") for s in g}
+        o = {s: m(s, "overshoot_mm") for s in paper}
         ok = o["pid"] > 1.0 and o["psmc"] < 1.0 and o["vbpsmc"] < 1.0
         out.append(
             "Overshoot after power returns (mean over the episodes with a large error then): "
             + ", ".join(
                 f"{LABELS[s]} {o[s]:.2f} mm ({g[s]['overshoot_mm_n']}/{g[s]['episodes']})"
-                for s in g
+                for s in paper
             )
             + (
                 " — PID overshoots, PSMC and VB-PSMC approach without overshoot (as the paper"
@@ -444,22 +517,22 @@ def _claims(
             )
         )
     if fault == "contact" and {"pid", "psmc", "vbpsmc"} <= set(g):
-        c = {s: m(s, "sustained_contact_force") for s in g}
+        c = {s: m(s, "sustained_contact_force") for s in paper}
         ok = c["pid"] > max(c["psmc"], c["vbpsmc"])
         out.append(
             "Sustained contact force (last 0.5 s): "
-            + ", ".join(f"{LABELS[s]} {c[s]:.0f} N" for s in g)
+            + ", ".join(f"{LABELS[s]} {c[s]:.0f} N" for s in paper)
             + (
                 " — PID presses hardest."
                 if ok
                 else " — PID does NOT press hardest here, contrary to the paper's argument."
             )
         )
-        rise = {s: m(s, "contact_servo_force_rise") for s in g}
+        rise = {s: m(s, "contact_servo_force_rise") for s in paper}
         winds_up = rise["pid"] > 10 * max(abs(rise["psmc"]), abs(rise["vbpsmc"]), 1.0)
         out.append(
             "Servo force growth while pressing: "
-            + ", ".join(f"{LABELS[s]} {rise[s]:+.0f} N" for s in g)
+            + ", ".join(f"{LABELS[s]} {rise[s]:+.0f} N" for s in paper)
             + (
                 " (PID's integrator keeps winding up; the motors' torque limits cap what it"
                 " delivers)."
@@ -467,12 +540,12 @@ def _claims(
                 else " (no integrator wind-up stands out for PID here)."
             )
         )
-        p5 = {s: m(s, "contact_force_5ms") for s in g}
+        p5 = {s: m(s, "contact_force_5ms") for s in paper}
         # A contact force [N] compares with F only in task space (in joint space F is torque).
-        above = space == "task" and all(p5[s] > float(np.max(force_bound)) for s in g)
+        above = space == "task" and all(p5[s] > float(np.max(force_bound)) for s in paper)
         out.append(
             "Impact force (peak of the 5 ms average): "
-            + ", ".join(f"{LABELS[s]} {p5[s]:.0f} N" for s in g)
+            + ", ".join(f"{LABELS[s]} {p5[s]:.0f} N" for s in paper)
             + (
                 ", above F for every servo: at the impact the arm's momentum, not the servo's"
                 " force bound, loads the wall, so the impact grows with the speed at which it"
@@ -481,7 +554,7 @@ def _claims(
                 else "."
             )
         )
-    return out
+    return out + _baseline_claims(fault, g, space)
 
 
 def report(summary: list[dict[str, Any]], args: argparse.Namespace, force_bound: np.ndarray) -> str:
@@ -527,7 +600,7 @@ def plot_violations(summary: list[dict[str, Any]], path: Path) -> None:
     fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6))
     width = 0.8 / max(1, len(servos))
     x = np.arange(len(faults))
-    for ax, (key, label) in zip(axes, keys, strict=True):
+    for ax, (key, ylabel) in zip(axes, keys, strict=True):
         for i, servo in enumerate(servos):
             g = {s["fault"]: s for s in summary if s["servo"] == servo}
             mean = [g[f][f"{key}_mean"] if f in g else np.nan for f in faults]
@@ -537,12 +610,14 @@ def plot_violations(summary: list[dict[str, Any]], path: Path) -> None:
                 mean,
                 width,
                 yerr=np.nan_to_num(ci),
-                label=LABELS[servo],
-                color=COLOURS[servo],
+                label=label(servo),
+                color=colour(servo),
+                hatch="///" if is_baseline(servo) else None,
+                alpha=0.6 if is_baseline(servo) else 1.0,
                 capsize=2,
             )
         ax.set_xticks(x + width * (len(servos) - 1) / 2, faults, rotation=20, fontsize=8)
-        ax.set_ylabel(label, fontsize=8)
+        ax.set_ylabel(ylabel, fontsize=8)
     axes[0].legend(fontsize=8)
     fig.suptitle("Safety violations per servo and abnormal event (mean ± 95% CI)", fontsize=10)
     fig.tight_layout()
@@ -569,7 +644,8 @@ def plot_timeseries(
             continue
         rec = records[servo]
         t = rec["time"]
-        kw = {"color": COLOURS[servo], "lw": 1, "label": LABELS[servo]}
+        kw = {"color": colour(servo), "lw": 1, "label": label(servo),
+              "ls": "--" if is_baseline(servo) else "-"}  # fmt: skip
         axes[0].plot(t, np.linalg.norm(rec["ee_vel"], axis=1), **kw)
         axes[1].plot(t, np.linalg.norm(rec["force"], axis=1), **kw)
         axes[2].plot(t, 1000 * np.linalg.norm(rec["ee_pos"] - rec["target"], axis=1), **kw)

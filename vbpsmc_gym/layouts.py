@@ -50,7 +50,7 @@ def offsets(fields: Sequence[tuple[str, int]]) -> tuple[dict[str, slice], int]:
 #: The compiled servo laws by name, and their ids (``Servo.law``). The registry
 #: :data:`vbpsmc_gym.servos.SERVOS` has these names, in this order; the compiled dispatch
 #: (:func:`vbpsmc_gym.servos.kernels.tick`) raises for any other id.
-LAW = rows("Laws", ("pid", "psmc", "vbpsmc"))
+LAW = rows("Laws", ("pid", "psmc", "vbpsmc", "pid_sat", "slew_pid", "cascade"))
 #: The law id of a servo whose tick is a compiled function of its own (``Servo.kernel``, made
 #: by :func:`vbpsmc_gym.servos.compiled_law`), which the loop calls through its address.
 EXTERNAL_LAW = len(LAW)

@@ -4,6 +4,10 @@
 * :class:`PSMC`, eq. (29);
 * :class:`VBPSMC`, eq. (28);
 
+and the baselines practitioners use, not from the paper: :class:`PIDSat` (PID with a
+saturated force and conditional integration), :class:`SlewPID` (a slew-limited command
+tracked by it) and :class:`Cascade` (a position loop over a velocity PI loop);
+
 sharing :func:`sat` (eq. 3). :func:`make_servo` builds one by name. A law of one's own
 (a ``Servo`` subclass whose ``kernel`` is made by :func:`compiled_law`) joins them with
 :func:`register_servo` and then runs wherever they do, compiled (``docs/extending.md``).
@@ -17,19 +21,25 @@ from vbpsmc_gym.layouts import EXTERNAL_LAW, LAW
 from vbpsmc_gym.servos.base import (
     PAPER_GAINS,
     PIDConfig,
+    PIDSatConfig,
     PSMCConfig,
     Servo,
+    SlewPIDConfig,
     VBPSMCConfig,
 )
+from vbpsmc_gym.servos.cascade import Cascade
 from vbpsmc_gym.servos.kernels import compiled_law, is_law_kernel
 from vbpsmc_gym.servos.pid import PID
+from vbpsmc_gym.servos.pid_sat import PIDSat, SlewPID
 from vbpsmc_gym.servos.psmc import PSMC
 from vbpsmc_gym.servos.sat import sat
 from vbpsmc_gym.servos.vbpsmc import VBPSMC
 
 #: The servo laws by name; each built-in one's compiled law id is its name's in :data:`LAW`
 #: (:func:`register_servo` adds others).
-SERVOS: dict[str, type[Servo]] = {cls.name: cls for cls in (PID, PSMC, VBPSMC)}
+SERVOS: dict[str, type[Servo]] = {
+    cls.name: cls for cls in (PID, PSMC, VBPSMC, PIDSat, SlewPID, Cascade)
+}
 if any(getattr(LAW, name, None) != cls.law for name, cls in SERVOS.items()):  # pragma: no cover
     raise ImportError("vbpsmc_gym.servos.SERVOS and vbpsmc_gym.layouts.LAW disagree")
 
@@ -97,9 +107,14 @@ __all__ = [
     "PSMC",
     "SERVOS",
     "VBPSMC",
+    "Cascade",
     "PIDConfig",
+    "PIDSat",
+    "PIDSatConfig",
     "PSMCConfig",
     "Servo",
+    "SlewPID",
+    "SlewPIDConfig",
     "VBPSMCConfig",
     "check_law",
     "compiled_law",

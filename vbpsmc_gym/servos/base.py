@@ -145,6 +145,33 @@ class VBPSMCConfig(PSMCConfig):
     _bounds: ClassVar[tuple[str, ...]] = ("F", "V")
 
 
+@dataclass(frozen=True)
+class PIDSatConfig(PIDConfig):
+    """Gains of the saturated PID baseline: PID gains plus the force bound.
+
+    Attributes:
+        F: Magnitude limit on the force [N] (joint space: N m); ``inf`` = no bound.
+    """
+
+    F: Gain = PAPER_GAINS["F"]
+
+    _bounds: ClassVar[tuple[str, ...]] = ("F",)
+
+
+@dataclass(frozen=True)
+class SlewPIDConfig(PIDSatConfig):
+    """Gains of the slew-limited PID and the cascade baselines: force and velocity bounds.
+
+    Attributes:
+        V: Magnitude limit on the reference's velocity [m/s] (joint space: rad/s); ``inf`` =
+            no bound.
+    """
+
+    V: Gain = PAPER_GAINS["V"]
+
+    _bounds: ClassVar[tuple[str, ...]] = ("F", "V")
+
+
 class Servo:
     """Base class of the servo laws: a small stateful object like simple-pid's ``PID``.
 

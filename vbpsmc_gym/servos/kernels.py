@@ -18,7 +18,9 @@ from numba.extending import intrinsic
 
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.layouts import EXTERNAL_LAW, LAW, OUT, PARAM, STATE
+from vbpsmc_gym.servos.cascade import cascade_tick
 from vbpsmc_gym.servos.pid import pid_tick
+from vbpsmc_gym.servos.pid_sat import pid_sat_tick, slew_pid_tick
 from vbpsmc_gym.servos.psmc import psmc_tick
 from vbpsmc_gym.servos.vbpsmc import vbpsmc_tick
 
@@ -73,6 +75,12 @@ def tick(law, fn, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
         psmc_tick(axis, prm, st, pd, p, out)
     elif law == LAW.vbpsmc:
         vbpsmc_tick(axis, prm, st, pd, p, out)
+    elif law == LAW.pid_sat:
+        pid_sat_tick(axis, prm, st, pd, p, out)
+    elif law == LAW.slew_pid:
+        slew_pid_tick(axis, prm, st, pd, p, out)
+    elif law == LAW.cascade:
+        cascade_tick(axis, prm, st, pd, p, out)
     elif law == EXTERNAL_LAW and fn != 0:
         axis_flag = np.int64(1 if axis else 0)
         if _call_law(fn, axis_flag, np.int64(p.shape[0]), prm, st, pd, p, out) != 0:
