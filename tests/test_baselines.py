@@ -160,3 +160,49 @@ def test_bad_gains_are_refused_naming_them(name: str) -> None:
     if name != "pid_sat":
         with pytest.raises(ValueError, match="V"):
             make_servo(name, V=0.0)
+
+
+ONE_JOINT = """
+<mujoco model="one_joint">
+  <option timestep="0.001" integrator="Euler"/>
+  <worldbody>
+    <body name="link">
+      <joint name="hinge" type="hinge" axis="0 0 1" damping="0.05"/>
+      <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.02" mass="1.2"/>
+    </body>
+  </worldbody>
+  <actuator>{actuator}</actuator>
+</mujoco>
+"""
+
+
+def test_pid_sat_is_mujocos_position_actuator_with_a_force_range() -> None:
+    # MuJoCo's <position kp kv forcerange>: f = clip(kp (ctrl - q) - kv q', ±F) at the current
+    # state. pid_sat with L ≈ 0, reset with p_d = the command (so that e(k-1) = p_d - p and no
+    # derivative kick), gives K e - B v with v the backward difference of q, which under the
+    # Euler integrator (q(k) = q(k-1) + T q'(k)) is q'(k) up to rounding. They agree to
+    # rounding on a held command; they differ where the command moves (pid_sat's derivative
+    # acts on v_d - v, MuJoCo's kv on -q' only), under other integrators (RK4, implicit
+    # damping) and with an integral term (MuJoCo's <position> has none).
+    import mujoco
+
+    K, B, F, command = 40.0, 2.0, 3.0, 0.8
+    position = mujoco.MjModel.from_xml_string(
+        ONE_JOINT.format(
+            actuator=f'<position joint="hinge" kp="{K}" kv="{B}" forcerange="-{F} {F}"/>'
+        )
+    )
+    motor = mujoco.MjModel.from_xml_string(ONE_JOINT.format(actuator='<motor joint="hinge"/>'))
+    d_pos, d_mot = mujoco.MjData(position), mujoco.MjData(motor)
+    servo = PIDSat(K=K, B=B, L=1e-12, F=F, T=0.001)  # gains are positive: L's term ~1e-15
+    servo.reset(np.zeros(1), np.full(1, command))
+    saturated = 0
+    for _ in range(1500):
+        d_pos.ctrl[0] = command
+        d_mot.ctrl[0] = servo.step(np.full(1, command), d_mot.qpos.copy())[0]
+        saturated += abs(d_mot.ctrl[0]) >= F * (1 - 1e-12)
+        mujoco.mj_step(position, d_pos)
+        mujoco.mj_step(motor, d_mot)
+        np.testing.assert_allclose(d_mot.qpos, d_pos.qpos, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(d_mot.actuator_force, d_pos.actuator_force, atol=1e-6)
+    assert saturated > 50 and abs(d_pos.qpos[0] - command) < 1e-3  # bound reached; arrived
