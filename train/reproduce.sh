@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Reproduce train/results/: 3 servos x 3 seeds of PPO (300k steps each, two runs at a time on
 # 2 cores), final evaluation (100 episodes with the training servo), the train-with x
-# deploy-with matrix (20 episodes per cell and seed, faults none and medium), and the summary.
+# deploy-with matrix (20 episodes per cell and seed, faults none and medium; deployed also
+# through the baselines pid_sat, slew_pid and cascade), and the summary.
 # About 10 minutes on an idle 2-core machine. Usage: bash train/reproduce.sh [RUNS_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,7 +22,8 @@ for run in "$RUNS"/VBPSMCArm-v0__*__*; do
   servo=$(basename "$run" | awk -F'__' '{print $2}' | cut -d- -f1)  # vbpsmc-joint: vbpsmc
   $PY train/evaluate.py "$run" --servos "$servo" --faults none --episodes 100 --workers 2 \
     --no-plots --out "$run/eval_final" > /dev/null
-  $PY train/evaluate.py "$run" --servos pid psmc vbpsmc --faults none medium --episodes 20 \
+  $PY train/evaluate.py "$run" --servos pid psmc vbpsmc pid_sat slew_pid cascade \
+    --faults none medium --episodes 20 \
     --workers 2 --no-plots --out "$run/eval_matrix" > /dev/null
 done
 $PY train/summarize.py --runs "$RUNS" --out train/results
