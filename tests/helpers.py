@@ -33,13 +33,13 @@ def pre_shield_state(env: Any) -> dict[str, Any]:
     """``env.__getstate__()`` as the env pickled it before it stood on a ``Shield``.
 
     Then the env held the loop's arrays, the servo, the model and data under its own names
-    (``_SHIELD_FROM_ENV``), and decided the loop itself (``_fused``, ``_in_vector``).
+    (``SHIELD_FROM_ENV``), and decided the loop itself (``_fused``, ``_in_vector``).
     """
-    from vbpsmc_gym.envs.arm import _SHIELD_FROM_ENV
+    from vbpsmc_gym.envs._pickles import SHIELD_FROM_ENV
 
     state = env.__getstate__()
     shield = state.pop("shield").__getstate__()
-    for key, old in _SHIELD_FROM_ENV.items():
+    for key, old in SHIELD_FROM_ENV.items():
         state[old] = shield[key]
     state["_fused"] = not shield["python_loop"]
     state["_in_vector"] = shield["compiled_only"] is not None

@@ -8,6 +8,7 @@ and :class:`~vbpsmc_gym.envs.arm.VBPSMCArmEnv` both take their joints from here.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -172,3 +173,47 @@ def checked_sensor_noise(value: float) -> float:
     if not (value >= 0.0 and math.isfinite(value)):
         raise ValueError(f"sensor_noise must be >= 0 and finite, got {value!r}")
     return value
+
+
+def only_joint_limits(model: mujoco.MjModel, joints: Sequence[int]) -> bool:
+    """Whether the model's constraints are contacts and the limits of ``joints`` only.
+
+    MuJoCo's other kinds (``mj_makeConstraint``): equality constraints, friction loss of dofs
+    and tendons, limits of other joints and of tendons, and flexes. Where it holds, a tick at
+    which no contact is possible and no joint is at its limit makes no constraint at all.
+    """
+    m = model
+    others = [j for j in range(m.njnt) if m.jnt_limited[j] and j not in set(joints)]
+    return (
+        m.neq == 0
+        and not np.any(m.dof_frictionloss > 0)
+        and not (np.any(m.tendon_limited) or np.any(m.tendon_frictionloss > 0))
+        and not others
+        and m.nflex == 0
+    )
+
+
+def collisions_without(model: mujoco.MjModel, geom: int) -> list[tuple[str, str]]:
+    """The pairs of geoms other than ``geom`` that MuJoCo's filters let collide, by name.
+
+    Conservative: MuJoCo also filters geoms of one body and of a parent and its child; these
+    count here. Explicit ``<pair>`` contacts count unless they involve ``geom``.
+    """
+    m = model
+    ids = [g for g in range(m.ngeom) if g != geom]
+    found = [
+        (i, j)
+        for i, j in itertools.combinations(ids, 2)
+        if (m.geom_contype[i] & m.geom_conaffinity[j])
+        or (m.geom_contype[j] & m.geom_conaffinity[i])
+    ]
+    found += [
+        (int(g1), int(g2))
+        for g1, g2 in zip(m.pair_geom1, m.pair_geom2, strict=True)
+        if geom not in (g1, g2)
+    ]
+
+    def name(g: int) -> str:
+        return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom {g}"
+
+    return [(name(i), name(j)) for i, j in found]

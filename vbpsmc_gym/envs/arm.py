@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 import numbers
 import operator
@@ -21,8 +20,9 @@ from vbpsmc_gym import has_display
 from vbpsmc_gym.assets import model_path
 from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs import _mjcall
-from vbpsmc_gym.layouts import CFG, INDEX, N_OBS, OBS_SLICES, PARAM, STATS, record_offsets
-from vbpsmc_gym.robot import HINGE, servoed_joints
+from vbpsmc_gym.envs._pickles import on_a_shield
+from vbpsmc_gym.layouts import CFG, INDEX, N_OBS, OBS_SLICES, PARAM, STATS
+from vbpsmc_gym.robot import HINGE, collisions_without, only_joint_limits, servoed_joints
 from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo
 from vbpsmc_gym.shield import PythonLoopWarning, Shield, check_buffers, checked_servo
 
@@ -120,79 +120,6 @@ def _arena_floor(path: str, model: mujoco.MjModel) -> int:
     for name in _ARENA_SIZES:
         setattr(spec, name, -1)
     return spec.compile().narena
-
-
-def _named_layouts(state: dict[str, Any]) -> dict[str, Any]:
-    """An env's pickled state in today's layouts, from one pickled before they had names.
-
-    Then the float configuration was one flat array (``_fcfg``), the MuJoCo indices another
-    (``_idx``), the substep record's columns implicit, and the reach task's weights plain
-    attributes; the statistics had no reward terms.
-    """
-    if "_fcfg" not in state:
-        return state
-    state = dict(state)
-    flat, nj = state.pop("_fcfg"), len(JOINTS)
-    cfg = np.zeros((len(CFG), 2))
-    cfg[CFG.speed_thr, 0], cfg[CFG.power, 0] = flat[0], flat[1]
-    rows = (CFG.force_bound, CFG.joint_low, CFG.joint_high, CFG.ctrl_low, CFG.ctrl_high,
-            CFG.cmd_low, CFG.cmd_half)  # fmt: skip
-    for k, row in enumerate(rows):
-        cfg[row] = flat[2 + 2 * k : 4 + 2 * k]
-    cfg[CFG.gear] = 1.0  # the env ignored the gear then: control = torque
-    cfg[CFG.dist_weight, 0] = state.pop("dist_weight")
-    cfg[CFG.rate_weight, 0] = state.pop("action_rate_weight")
-    cfg[CFG.goal_tol, 0] = state.pop("goal_tolerance")
-    state["_cfg"] = cfg
-    idx = state.pop("_idx")
-    index = np.zeros((len(INDEX), nj), dtype=np.int64)
-    for k, row in enumerate((INDEX.dof, INDEX.qpos, INDEX.actuator, INDEX.joint)):
-        index[row] = idx[1 + k * nj : 1 + (k + 1) * nj]
-    index[INDEX.type] = int(mujoco.mjtJoint.mjJNT_HINGE)  # the only kind the env took then
-    state["_index"] = index
-    state["_gear"] = np.ones(nj)  # as then, whatever the model's gear
-    state["_rec_cols"] = np.array(record_offsets(2, nj), dtype=np.int64)
-    stats = np.zeros(len(STATS))
-    stats[: len(state["_stats"])] = state["_stats"]
-    state["_stats"] = stats
-    return state
-
-
-# The shield's attributes, from the names the env kept them under before it stood on a Shield.
-_SHIELD_FROM_ENV = {
-    "_model": "model", "_data": "data", "_n_substeps": "n_substeps", "_tick": "_tick",
-    "site_id": "_site_id", "index": "_index", "limits": "_limits", "cfg": "_cfg",
-    "sensor_adr": "_sensor_adr", "_command": "_command", "proxy": "_proxy", "stats": "_stats",
-    "counts": "_counts", "noise": "_noise", "_p": "_p", "_jac": "_jacp", "_rec_cols": "_rec_cols",
-    "_rec": "_rec", "_no_rec": "_no_rec", "_warn_ids": "_warning_ids",
-    "record_substeps": "record_substeps", "_needs_reset": "_needs_reset",
-    "_sensor_noise": "_sensor_noise", "_warnings0": "_warnings0",
-    "_force_bound_arg": "_force_bound_arg", "arena_floor": "_arena_min",
-    "python_loop_reason": "python_loop_reason", "servo": "_servo", "force_bound": "force_bound",
-}  # fmt: skip
-# What the env held then and has no more (the shield derives it), and what both hold.
-_PRE_SHIELD_ONLY = ("_dofs", "_ctrl_range", "_gear", "_model_file", "_fused", "_in_vector",
-                    "_cmd_low", "_cmd_half", "_flags0")  # fmt: skip
-_ENV_AND_SHIELD = ("_site_id", "_force_bound_arg")
-
-
-def _on_a_shield(state: dict[str, Any]) -> dict[str, Any]:
-    """An env's pickled state on a :class:`~vbpsmc_gym.shield.Shield`, from one before it.
-
-    Then the env kept the loop's arrays, its servo and its model and data itself.
-    """
-    state = dict(_named_layouts(state))
-    own = {key: state[old] for key, old in _SHIELD_FROM_ENV.items()}
-    own.update(space=state["space"], joint_space=state["joint_space"], dims=2, n=len(JOINTS),
-               rng=np.random.default_rng(), _python_asked=False, python_loop=not state["_fused"],
-               compiled_only=_VECTOR_ONLY if state["_in_vector"] else None)  # fmt: skip
-    for key in (*_SHIELD_FROM_ENV.values(), *_PRE_SHIELD_ONLY):
-        if key not in _ENV_AND_SHIELD:
-            state.pop(key, None)
-    shield = Shield.__new__(Shield)
-    shield.__setstate__(own)
-    state["shield"] = shield
-    return state
 
 
 # Why a vector env's arms step in compiled code only (Shield.require_compiled).
@@ -532,7 +459,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._constraint_bit = int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
         self._constraint_own = flags & self._constraint_bit
         if self._skip_parked:
-            others = self._collisions_without_obstacle()
+            others = collisions_without(model, self._obstacle_geom)
             if others:
                 raise ValueError(
                     "skip_parked_collisions needs a model in which only the obstacle collides, "
@@ -541,7 +468,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         # With the obstacle parked MuJoCo makes no constraint unless a joint is at a limit: the
         # step then turns the constraint stage off as well (_kernels.switch_constraints), where
         # the model has no other kind of constraint.
-        self._skip_constraints = self._skip_parked and self._only_joint_limits()
+        self._skip_constraints = self._skip_parked and only_joint_limits(model, self._jnt_ids)
 
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         bounds = {"ee_pos": 0.7, "ee_vel": 10.0, "command": 1.0, "cos_q": 1.0, "sin_q": 1.0,
@@ -648,7 +575,7 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         defaults = {"_in_vector": False, "python_loop_reason": None, "_arena_min": 0,
                     "_model_file": "", "config": None, "_fused": True}  # fmt: skip
         if "shield" not in state:
-            state = _on_a_shield({**defaults, **state})
+            state = on_a_shield({**defaults, **state}, _VECTOR_ONLY)
         state.setdefault("_timestep", state["shield"]._tick)
         self.__dict__.update(state)
         self._attach()
@@ -837,47 +764,6 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     def skip_parked_collisions(self) -> bool:
         """Whether MuJoCo's collision detection is off while the obstacle is parked."""
         return self._skip_parked
-
-    def _only_joint_limits(self) -> bool:
-        """Whether the model's constraints are contacts and the env's joints' limits only.
-
-        MuJoCo's other kinds (``mj_makeConstraint``): equality constraints, friction loss of
-        dofs and tendons, limits of other joints and of tendons, and flexes.
-        """
-        m = self.model
-        others = [j for j in range(m.njnt) if m.jnt_limited[j] and j not in self._jnt_ids]
-        return (
-            m.neq == 0
-            and not np.any(m.dof_frictionloss > 0)
-            and not (np.any(m.tendon_limited) or np.any(m.tendon_frictionloss > 0))
-            and not others
-            and m.nflex == 0
-        )
-
-    def _collisions_without_obstacle(self) -> list[tuple[str, str]]:
-        """The pairs of geoms other than the obstacle that MuJoCo's filters let collide.
-
-        Conservative: MuJoCo also filters geoms of one body and of a parent and its child;
-        these count here. Explicit ``<pair>`` contacts count unless they involve the obstacle.
-        """
-        m, obstacle = self.model, self._obstacle_geom
-        ids = [g for g in range(m.ngeom) if g != obstacle]
-        found = [
-            (i, j)
-            for i, j in itertools.combinations(ids, 2)
-            if (m.geom_contype[i] & m.geom_conaffinity[j])
-            or (m.geom_contype[j] & m.geom_conaffinity[i])
-        ]
-        found += [
-            (int(g1), int(g2))
-            for g1, g2 in zip(m.pair_geom1, m.pair_geom2, strict=True)
-            if obstacle not in (g1, g2)
-        ]
-
-        def name(g: int) -> str:
-            return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom {g}"
-
-        return [(name(i), name(j)) for i, j in found]
 
     def inverse_kinematics(self, ee_pos: np.ndarray) -> np.ndarray:
         """Joint angles [rad] (elbow bent counter-clockwise) placing the end effector at ``ee_pos``.
