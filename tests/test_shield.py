@@ -277,3 +277,39 @@ def test_the_robot_must_fit_the_shield() -> None:
     shield.data = robot()[1]  # another model's data (a new robot is a new shield)
     with pytest.raises(ValueError, match="not the model's"):
         shield.step(shield.command)
+
+
+def test_a_body_point_and_unnamed_motors_give_the_named_sites_loop() -> None:
+    # A body's origin as the point (data.xpos) and the joints' own motors found without names
+    # (Gymnasium's Reacher names neither a site at the tip nor its motors) run the same loop
+    # as a site at that origin and the motors by name, bit for bit.
+    from helpers import assert_same
+
+    with_site = ROBOT.replace('<site name="tip" pos="0.05 0 0"/>',
+                              '<site name="tip" pos="0.05 0 0"/><site name="origin"/>')  # fmt: skip
+    unnamed = with_site
+    for name in JOINTS:
+        unnamed = unnamed.replace(f'<motor name="{name}" joint="{name}"', f'<motor joint="{name}"')
+    runs = []
+    for xml, point, actuators in ((with_site, {"site": "origin"}, JOINTS),
+                                  (unnamed, {"body": "slider"}, None)):  # fmt: skip
+        model = mujoco.MjModel.from_xml_string(xml)
+        data = mujoco.MjData(model)
+        data.qpos[:] = (0.3, -0.4, 0.05)
+        shield = Shield(model, data, joints=JOINTS, actuators=actuators, space="task", dims=3,
+                        servo="vbpsmc", servo_params=gains("vbpsmc", "task"), n_substeps=20,
+                        record_substeps=True, speed_limit=0.3, **point)  # fmt: skip
+        shield.reset(seed=1)
+        shield.sensor_noise = 1e-4
+        runs.append([shield.step(c) for c in commands("task", shield)])
+    assert_same(*runs)
+    assert runs[0][0]["substeps"]["ee_pos"].shape == (20, 3)
+    twice = ROBOT.replace("  </actuator>", '    <motor joint="yaw"/>\n  </actuator>')
+    model = mujoco.MjModel.from_xml_string(twice)
+    with pytest.raises(ValueError, match="'yaw' is driven by 2 actuators"):
+        Shield(model, mujoco.MjData(model), joints=JOINTS, actuators=None, site="tip")
+    with pytest.raises(ValueError, match="site= or a body="):
+        Shield(model, mujoco.MjData(model), joints=JOINTS, actuators=JOINTS, site="tip",
+               body="slider")  # fmt: skip
+    with pytest.raises(ValueError, match="no body"):
+        Shield(model, mujoco.MjData(model), joints=JOINTS, actuators=JOINTS, body="nope")

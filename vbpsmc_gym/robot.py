@@ -31,12 +31,13 @@ DIVERGENCE_WARNINGS = (
 class ServoedJoints(NamedTuple):
     """The loop's view of the servoed joints (one column per joint)."""
 
-    site: int  #: the site's id
+    site: int  #: the point's id: a site's, or a body's where ``body_point``
     index: np.ndarray  #: (len(INDEX), nj) int64: dof, qpos address, actuator, joint, type
     limits: np.ndarray  #: (len(LIMIT), nj): MuJoCo's limit test (±inf: not limited)
     ctrl_low: np.ndarray  #: the motors' control ranges (±inf: not limited)
     ctrl_high: np.ndarray
     gear: np.ndarray  #: torque = gear · control
+    body_point: bool = False  #: the point is a body's origin (``data.xpos``), not a site
 
 
 def _ids(model: mujoco.MjModel, kind: mujoco.mjtObj, names: Sequence[str], what: str) -> list:
@@ -51,20 +52,34 @@ def _ids(model: mujoco.MjModel, kind: mujoco.mjtObj, names: Sequence[str], what:
     return ids
 
 
+def _own_actuator(model: mujoco.MjModel, joint: str, j: int) -> int:
+    """The one actuator driving joint ``j`` (named ``joint``), or ``ValueError``."""
+    trn, target = model.actuator_trntype, model.actuator_trnid[:, 0]
+    driving = [a for a in range(model.nu) if trn[a] == mujoco.mjtTrn.mjTRN_JOINT and target[a] == j]
+    if len(driving) != 1:
+        raise ValueError(
+            f"joint {joint!r} is driven by {len(driving)} actuators; name its motor (actuators=)"
+        )
+    return driving[0]
+
+
 def servoed_joints(
     model: mujoco.MjModel,
     joints: Sequence[str],
-    actuators: Sequence[str],
-    site: str,
+    actuators: Sequence[str] | None,
+    site: str | None,
     types: Sequence[int] = (HINGE, SLIDE),
+    body: str | None = None,
 ) -> ServoedJoints:
     """Look up and check the joints the loop servos, their motors and the site.
 
     Args:
         model: The robot's model.
         joints: The joints' names; each of one of ``types`` (MuJoCo's ``mjtJoint``).
-        actuators: The names of the ``<motor>`` actuators driving them, one per joint.
+        actuators: The names of the ``<motor>`` actuators driving them, one per joint, or
+            ``None``: each joint's one actuator (for models whose motors have no names).
         site: The site whose position is servoed in task space; every joint must move it.
+        body: Instead of a site, the body whose origin is that point (``data.xpos``).
         types: The joint types allowed (default: hinges and slides).
 
     Raises:
@@ -73,7 +88,12 @@ def servoed_joints(
             gear not 0), or a joint that does not move the site.
     """
     jnt = _ids(model, mujoco.mjtObj.mjOBJ_JOINT, joints, "joints")
-    act = _ids(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuators, "actuators")
+    if actuators is None:
+        act = [_own_actuator(model, joint, j) for joint, j in zip(joints, jnt, strict=True)]
+        actuators = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"actuator {a}"
+                     for a in act]  # fmt: skip
+    else:
+        act = _ids(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuators, "actuators")
     if len(act) != len(jnt):
         raise ValueError(f"one actuator per joint: {len(jnt)} joints, {len(act)} actuators")
     kinds = {HINGE: "a hinge", SLIDE: "a slide"}
@@ -92,18 +112,26 @@ def servoed_joints(
         drives = model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
         if not (drives and model.actuator_trnid[a, 0] == j):
             raise ValueError(f"actuator {name!r} must drive joint {joint!r}")
-    if not isinstance(site, str):
-        raise ValueError(f"site must be a site's name (str), got {site!r}")
-    site_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
+    if (site is None) == (body is None):
+        raise ValueError(
+            f"give a site= or a body= (the point the servo moves in task space), got site="
+            f"{site!r}, body={body!r}"
+        )
+    kind, point = ("site", site) if body is None else ("body", body)
+    if not isinstance(point, str):
+        raise ValueError(f"{kind} must be a {kind}'s name (str), got {point!r}")
+    obj = mujoco.mjtObj.mjOBJ_SITE if body is None else mujoco.mjtObj.mjOBJ_BODY
+    site_id = mujoco.mj_name2id(model, obj, point)
     if site_id < 0:
-        raise ValueError(f"the model has no site {site!r}")
-    ancestors, body = set(), int(model.site_bodyid[site_id])
-    while body > 0:
-        ancestors.add(body)
-        body = int(model.body_parentid[body])
+        raise ValueError(f"the model has no {kind} {point!r}")
+    ancestors = set()
+    parent = int(model.site_bodyid[site_id]) if body is None else site_id
+    while parent > 0:
+        ancestors.add(parent)
+        parent = int(model.body_parentid[parent])
     for joint, j in zip(joints, jnt, strict=True):
         if int(model.jnt_bodyid[j]) not in ancestors:  # its Jacobian column would be wrong
-            raise ValueError(f"joint {joint!r} does not move site {site!r}")
+            raise ValueError(f"joint {joint!r} does not move {kind} {point!r}")
     index = np.zeros((len(INDEX), len(jnt)), dtype=np.int64)
     index[INDEX.dof], index[INDEX.qpos] = model.jnt_dofadr[jnt], model.jnt_qposadr[jnt]
     index[INDEX.actuator], index[INDEX.joint] = act, jnt
@@ -122,6 +150,7 @@ def servoed_joints(
         ctrl_low=np.where(ctrl_limited, ctrl[:, 0], -np.inf),
         ctrl_high=np.where(ctrl_limited, ctrl[:, 1], np.inf),
         gear=model.actuator_gear[act, 0].copy(),
+        body_point=body is not None,
     )
 
 

@@ -86,10 +86,13 @@ class Shield:
         data: Its data (stepped in place).
         joints: Names of the servoed joints, each with one dof, of ``joint_types``.
         actuators: Names of the ``<motor>`` actuators driving them, one per joint in the
-            same order (``torque = gear · control``, within the control range).
+            same order (``torque = gear · control``, within the control range), or ``None``:
+            each joint's one actuator (models whose motors have no names, such as
+            Gymnasium's Reacher).
         site: Name of the site whose position the servo controls in ``space="task"``, and
             whose speed (from the servoed joints' velocities, ``J q̇``) counts against
-            ``speed_limit``; required, and every joint must move it.
+            ``speed_limit``; every joint must move it.
+        body: Instead of ``site``, a body whose origin is that point (one of the two).
         space: ``"joint"`` (the servo acts on the joint positions, ``f`` is the joint torque
             or force) or ``"task"`` (on the site's position, ``τ = Jᵀ f``).
         dims: Coordinates of the site that count: 2 (x-y, a planar robot) or 3.
@@ -127,8 +130,9 @@ class Shield:
         data: mujoco.MjData,
         *,
         joints: Sequence[str],
-        actuators: Sequence[str],
-        site: str,
+        actuators: Sequence[str] | None,
+        site: str | None = None,
+        body: str | None = None,
         space: str = "joint",
         dims: int = 3,
         servo: str | Servo = "vbpsmc",
@@ -165,8 +169,10 @@ class Shield:
         self.space, self.joint_space, self.dims = space, space == "joint", int(dims)
         self._n_substeps = int(n_substeps)
         self._tick = model.opt.timestep  # what the servo's T and n_substeps were made for
-        robot = servoed_joints(model, joints, actuators, site, types=tuple(joint_types))
+        robot = servoed_joints(model, joints, actuators, site, tuple(joint_types), body)
         self.site_id, self.index, self.limits = robot.site, robot.index, robot.limits
+        #: Whether the point is a body's origin (``data.xpos``) rather than a site.
+        self.body_point = robot.body_point
         nj = self.index.shape[1]
         self.n = nj if self.joint_space else self.dims  # the servo's coordinates
         #: The loop's float configuration (rows :data:`~vbpsmc_gym.layouts.CFG`); a task's
@@ -268,7 +274,11 @@ class Shield:
         """``p`` in the servo's space at the current (forward-computed) state."""
         if self.joint_space:
             return self.data.qpos[self.index[INDEX.qpos]].copy()
-        return self.data.site_xpos[self.site_id, : self.dims].copy()
+        return self.point_positions()[self.site_id, : self.dims].copy()
+
+    def point_positions(self) -> np.ndarray:
+        """The array holding the point's position: ``data.site_xpos``, or ``data.xpos``."""
+        return self.data.xpos if self.body_point else self.data.site_xpos
 
     def reset(self, seed: int | None = None) -> None:
         """Hold still at the robot's current state (``mj_forward`` first).
@@ -629,6 +639,8 @@ class Shield:
         check_law(servo)  # also one assigned to .servo directly
         rec = self._rec if self.record_substeps else self._no_rec
         arrays, values = kern.loop_columns(model, data, servo)
+        if self.body_point:  # the loop reads "the site" from the bodies' positions
+            arrays["xpos"], values["n_site"] = data.xpos, model.nbody
         arrays.update({
             "cmd": self._command, "p": self._p, "index": self.index, "cfg": self.cfg,
             "stats": self.stats, "jac": self._jac, "rec": rec, "rec_cols": self._rec_cols,
