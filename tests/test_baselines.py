@@ -149,6 +149,9 @@ def test_reset_sets_the_previous_error_and_the_reference() -> None:
     slew = SlewPID()
     slew.reset(p, pd)  # the reference starts at p, whatever the command was
     np.testing.assert_array_equal(slew.proxy, p)
+    for servo in (PIDSat(), Cascade()):  # their proxy is the command they track
+        servo.reset(p, pd)
+        np.testing.assert_allclose(servo.proxy, pd, rtol=1e-15)
 
 
 @pytest.mark.parametrize("name", ["pid_sat", "slew_pid", "cascade"])

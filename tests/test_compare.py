@@ -562,3 +562,23 @@ def test_the_table_shows_rates_with_their_wilson_interval() -> None:
     lo, hi = compare.wilson95(2, 3)  # 2 of 3 failed, 2 of 3 succeeded (3.0, 4.0 > 2)
     assert table.count(f"0.667 [{lo:.3f}, {hi:.3f}]") == 2
     assert "0.667 ±" not in table
+
+
+def test_baselines_are_judged_on_paired_episodes() -> None:
+    # Paired: a baseline 1 s worse than VB-PSMC in every episode is worse even where the
+    # episodes' spread makes the two unpaired intervals overlap; one equal to it, episode for
+    # episode, is indistinguishable; one lower everywhere is better.
+    rows = []
+    for ep, base in enumerate([0.0, 5.0, 10.0, 15.0]):
+        for servo, shift in (("vbpsmc", 0.0), ("pid_sat", 1.0), ("slew_pid", 0.0),
+                             ("cascade", -0.5)):  # fmt: skip
+            rows.append({"servo": servo, "fault": "none", "seed": 0, "episode": ep,
+                         "time_over_speed_limit": base + shift, "max_ee_speed": math.nan,
+                         "episode_cost": base})  # fmt: skip
+    text = " ".join(compare._baseline_claims(
+        "none", rows, ["vbpsmc", "pid_sat", "slew_pid", "cascade"], "task"))  # fmt: skip
+    assert "PID+sat +1 ± 0 (worse, 4 pairs)" in text
+    assert "slew PID +0 ± 0 (indistinguishable, 4 pairs)" in text
+    assert "cascade -0.5 ± 0 (BETTER, 4 pairs)" in text
+    assert "peak speed" not in text  # measured in no pair: left out
+    assert compare._baseline_claims("none", rows, ["pid", "psmc"], "task") == []

@@ -49,13 +49,13 @@ LABELS = {"pid": "PID", "psmc": "PSMC", "vbpsmc": "VB-PSMC", "pid_sat": "PID+sat
 COLOURS = {"pid": "tab:red", "psmc": "tab:orange", "vbpsmc": "tab:blue", "pid_sat": "tab:purple",
            "slew_pid": "tab:green", "cascade": "tab:brown"}  # fmt: skip
 #: The metrics on which the report compares each baseline with VB-PSMC (lower is better), and
-#: the faults where each one says something.
-BASELINE_METRICS = {
-    "time_over_speed_limit": ("time over the speed limit", "s", None),
-    "max_ee_speed": ("peak speed", "m/s", None),
-    "overshoot_mm": ("overshoot", "mm", ("power_loss", "command_spike")),
-    "contact_force_5ms": ("impact force", "N", ("contact",)),
-    "episode_cost": ("episode cost", "steps", None),
+#: the faults where each one says something (None: every fault).
+BASELINE_METRICS: dict[str, tuple[str, tuple[str, ...] | None]] = {
+    "time_over_speed_limit": ("time over the speed limit", None),
+    "max_ee_speed": ("peak speed", None),
+    "overshoot_mm": ("overshoot", ("power_loss", "command_spike")),
+    "contact_force_5ms": ("impact force", ("contact",)),
+    "episode_cost": ("episode cost", None),
 }
 
 #: Columns of episodes.csv (after servo, fault, seed, episode) and their units.
@@ -424,54 +424,63 @@ def is_baseline(servo: str) -> bool:
     return servo not in PAPER_SERVOS
 
 
-def _pm(mean: float, ci: float) -> str:
-    """``mean ± ci`` in three significant digits (the mean alone where ``ci`` is NaN)."""
-    return f"{mean:.3g} ± {ci:.2g}" if math.isfinite(ci) else f"{mean:.3g}"
+def _baseline_claims(
+    fault: str, rows: Sequence[dict[str, Any]], servos: Sequence[str], space: str
+) -> list[str]:
+    """Each baseline against VB-PSMC on :data:`BASELINE_METRICS`, paired by episode.
 
-
-def _baseline_claims(fault: str, g: dict[str, dict[str, Any]], space: str) -> list[str]:
-    """Each baseline against VB-PSMC on :data:`BASELINE_METRICS`, by their 95% intervals.
-
-    A baseline *matches* VB-PSMC on a metric where the two intervals overlap, else it is
-    lower (better) or higher (worse); a metric not measured in either is left out.
+    The episodes are paired (the same seed, goal and event schedule for every servo), so each
+    verdict is on the differences baseline − VB-PSMC over the episodes where both have the
+    metric: *better* or *worse* where their 95% interval (Student's t) excludes 0, else
+    *indistinguishable*. Laws other than the paper's (a law of one's own too) count as
+    baselines.
     """
-    baselines = [s for s in g if is_baseline(s)]
-    if "vbpsmc" not in g or not baselines:
+    baselines = [s for s in servos if is_baseline(s)]
+    if "vbpsmc" not in servos or not baselines:
         return []
-    ref = g["vbpsmc"]
+    by = {(r["servo"], r["seed"], r["episode"]): r for r in rows if r["fault"] == fault}
     out = []
-    for key, (what, unit, faults) in BASELINE_METRICS.items():
+    for key, (what, faults) in BASELINE_METRICS.items():
         if faults is not None and fault not in faults:
-            continue
-        unit = units(space).get(key, unit) if key in METRICS else unit
-        mean, ci = ref[f"{key}_mean"], ref[f"{key}_ci95"]
-        if not math.isfinite(mean):
             continue
         parts = []
         for b in baselines:
-            bm, bc = g[b][f"{key}_mean"], g[b][f"{key}_ci95"]
-            if not math.isfinite(bm):
+            diffs = [
+                float(r[key]) - float(by[("vbpsmc", seed, ep)][key])
+                for (servo, seed, ep), r in by.items()
+                if servo == b and ("vbpsmc", seed, ep) in by
+            ]
+            mean, ci, n = mean_ci(diffs)
+            if n < 2:
                 continue
-            if not (math.isfinite(ci) and math.isfinite(bc)):  # measured in one episode
-                verdict = "one episode: not compared"
-            elif bm - bc > mean + ci:
+            if mean - ci > 0:
                 verdict = "worse"
-            elif bm + bc < mean - ci:
+            elif mean + ci < 0:
                 verdict = "BETTER"
             else:
-                verdict = "matches"
-            parts.append(f"{label(b)} {_pm(bm, bc)} ({verdict})")
+                verdict = "indistinguishable"
+            parts.append(f"{label(b)} {mean:+.3g} ± {ci:.2g} ({verdict}, {n} pairs)")
         if parts:
-            out.append(f"{what} [{unit}], VB-PSMC {_pm(mean, ci)}: " + ", ".join(parts))
-    return ["Baselines against VB-PSMC (lower is better; mean ± 95% CI): " + "; ".join(out) + "."]
+            out.append(f"{what} [{units(space)[key]}]: " + ", ".join(parts))
+    if not out:
+        return []
+    return [
+        "Baselines against VB-PSMC, paired by episode (difference baseline − VB-PSMC, mean ± "
+        "95% CI; lower is better): " + "; ".join(out) + "."
+    ]
 
 
 def _claims(
-    fault: str, g: dict[str, dict[str, Any]], force_bound: np.ndarray, space: str = "task"
+    fault: str,
+    g: dict[str, dict[str, Any]],
+    force_bound: np.ndarray,
+    space: str = "task",
+    rows: Sequence[dict[str, Any]] = (),
 ) -> list[str]:
     """The paper's claims that can be checked on this fault, with the measured verdict.
 
-    ``force_bound``: the env's bound per coordinate (``env.unwrapped.force_bound``).
+    ``force_bound``: the env's bound per coordinate (``env.unwrapped.force_bound``); ``rows``:
+    the episodes (``episodes.csv``), for the baselines' paired comparison with VB-PSMC.
     """
     out = []
     unit = units(space)["max_servo_force"]
@@ -554,13 +563,19 @@ def _claims(
                 else "."
             )
         )
-    return out + _baseline_claims(fault, g, space)
+    return out + _baseline_claims(fault, rows, list(g), space)
 
 
-def report(summary: list[dict[str, Any]], args: argparse.Namespace, force_bound: np.ndarray) -> str:
+def report(
+    summary: list[dict[str, Any]],
+    args: argparse.Namespace,
+    force_bound: np.ndarray,
+    rows: Sequence[dict[str, Any]] = (),
+) -> str:
     """The markdown report: settings, table, and one paragraph per fault.
 
-    ``force_bound``: the env's bound per coordinate (``env.unwrapped.force_bound``).
+    ``force_bound``: the env's bound per coordinate (``env.unwrapped.force_bound``); ``rows``:
+    the episodes, for the baselines' paired comparison (none: it is left out).
     """
     faults = list(dict.fromkeys(s["fault"] for s in summary))
     lines = [
@@ -579,7 +594,8 @@ def report(summary: list[dict[str, Any]], args: argparse.Namespace, force_bound:
     ]
     for fault in faults:
         g = _by(summary, fault)
-        lines += [f"**{fault}.** " + " ".join(_claims(fault, g, force_bound, args.space)), ""]
+        claims = _claims(fault, g, force_bound, args.space, rows)
+        lines += [f"**{fault}.** " + " ".join(claims), ""]
     return "\n".join(lines)
 
 
@@ -789,7 +805,7 @@ def run(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[dict[str, 
     force_bound = probe.force_bound.copy()
     write_csv(rows, args.out / "episodes.csv")
     write_csv(summary, args.out / "summary.csv")
-    text = report(summary, args, force_bound)
+    text = report(summary, args, force_bound, rows)
     (args.out / "report.md").write_text(text + "\n")
     if not args.no_plots:
         plot_violations(summary, args.out / "violations.png")

@@ -605,7 +605,8 @@ class Shield:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         """A pickled or copied shield, bound to its own arrays and MjData at its first step."""
-        self.__dict__.update(state)
+        # Pickled before sites had an alternative (body=) and the arena warning named the file.
+        self.__dict__.update({"body_point": False, "model_file": None, **state})
         self._attach()
 
     def _bind_if_stale(self) -> None:

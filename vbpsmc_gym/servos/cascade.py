@@ -81,3 +81,12 @@ class Cascade(Servo):
     Config = SlewPIDConfig
     law = LAW.cascade
     name = "cascade"
+
+    def reset(self, p: np.ndarray, p_d: np.ndarray | None = None) -> None:
+        """Start at ``p`` with the previous command ``p_d`` (default ``p``), ``a = 0``.
+
+        ``∇a = T (p_d - p)`` only for the ``proxy``, which is the command, as after a tick.
+        """
+        super().reset(p, p_d)
+        st = self.state
+        st[:, STATE.da] = self.params[PARAM.T] * (st[:, STATE.pd_prev] - st[:, STATE.p_prev])

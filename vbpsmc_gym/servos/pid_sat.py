@@ -8,7 +8,8 @@ per coordinate for ``axis``).
 * :class:`PIDSat` (``pid_sat``), ``r = p_d``: ``f*(k) = K e(k) + B (v_d(k) - v(k)) +
   L (a(k-1) + T e(k))``, ``f(k) = F sat(f*(k)/F)``, and ``a(k) = a(k-1) + T e(k)`` only while
   ``||f*(k)|| <= F`` (per coordinate: ``|f*_i| <= F_i``): the textbook anti-windup of a drive
-  with a torque limit. With ``F = inf`` it is PID (34), bit for bit.
+  with a torque limit. With ``F = inf`` it is PID (34), bit for bit, from ``reset(p)`` (after
+  ``reset(p, p_d)`` with ``p_d != p`` it takes ``e(k-1) = p_d - p``, where PID takes 0).
 * :class:`SlewPID` (``slew_pid``): the reference moves toward the command at most ``V T`` per
   tick, ``r(k) = r(k-1) + V T sat((p_d(k) - r(k-1))/(V T))`` (MuJoCo's ``slewmax``, a velocity
   limit on the command), and ``pid_sat`` tracks it (``v_d(k) = (r(k) - r(k-1))/T``).
