@@ -209,3 +209,13 @@ def test_pid_sat_is_mujocos_position_actuator_with_a_force_range() -> None:
         np.testing.assert_allclose(d_mot.qpos, d_pos.qpos, rtol=0, atol=1e-9)
         np.testing.assert_allclose(d_mot.actuator_force, d_pos.actuator_force, atol=1e-6)
     assert saturated > 50 and abs(d_pos.qpos[0] - command) < 1e-3  # bound reached; arrived
+
+
+def test_slew_pid_without_a_bound_is_pid_sat_bit_for_bit() -> None:
+    commands, positions = sequence(11, 2)
+    slew, plain = SlewPID(V=np.inf), PIDSat()
+    for servo in (slew, plain):
+        servo.reset(positions[0])
+    for pd, p in zip(commands, positions, strict=True):
+        assert np.array_equal(slew.step(pd, p), plain.step(pd, p))
+        assert np.array_equal(slew.proxy, plain.proxy)

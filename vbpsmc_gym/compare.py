@@ -414,9 +414,13 @@ def label(servo: str) -> str:
     return LABELS.get(servo, servo)
 
 
+#: Colours for laws of one's own, picked by name (the same law, the same colour, every run).
+SPARE_COLOURS = ("tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+
+
 def colour(servo: str) -> str:
-    """The servo's colour in the plots (grey for a law of one's own)."""
-    return COLOURS.get(servo, "tab:gray")
+    """The servo's colour in the plots (for a law of one's own, one of :data:`SPARE_COLOURS`)."""
+    return COLOURS.get(servo) or SPARE_COLOURS[sum(map(ord, servo)) % len(SPARE_COLOURS)]
 
 
 def is_baseline(servo: str) -> bool:

@@ -11,8 +11,10 @@ per coordinate for ``axis``).
   with a torque limit. With ``F = inf`` it is PID (34), bit for bit, from ``reset(p)`` (after
   ``reset(p, p_d)`` with ``p_d != p`` it takes ``e(k-1) = p_d - p``, where PID takes 0).
 * :class:`SlewPID` (``slew_pid``): the reference moves toward the command at most ``V T`` per
-  tick, ``r(k) = r(k-1) + V T sat((p_d(k) - r(k-1))/(V T))`` (MuJoCo's ``slewmax``, a velocity
-  limit on the command), and ``pid_sat`` tracks it (``v_d(k) = (r(k) - r(k-1))/T``).
+  tick, ``r(k) = r(k-1) + V T sat((p_d(k) - r(k-1))/(V T))`` (a velocity limit on the command,
+  as MuJoCo's ``slewmax`` puts on a setpoint), and ``pid_sat`` tracks it (``v_d(k) =
+  (r(k) - r(k-1))/T``). Where the bound is not active ``r(k) = p_d(k)`` exactly, so that with
+  ``V = inf`` it is ``pid_sat`` bit for bit.
 
 Both are written in PID (34)'s arithmetic: ``∇a(k) = T e(k)`` and ``f* = L (a(k-1) + ∇a(k)) +
 K ∇a(k)/T + B (∇a(k) - ∇a(k-1))/T²``, which is the form above (``B (∇a(k) - ∇a(k-1))/T² =
@@ -31,12 +33,24 @@ from vbpsmc_gym.servos.sat import scaled_sat
 
 
 @njit(cache=True, inline="always")
+def _reference(st, out, T, slew, pd, j):  # pragma: no cover - compiled
+    """Coordinate ``j`` of the tracked reference: ``p_d``, or the slewed ``r(k-1) + T u``.
+
+    Where the slew bound is not active (``u = u*``) the reference is ``p_d`` itself, exactly:
+    ``r(k-1) + T (p_d - r(k-1))/T`` would differ from it by rounding.
+    """
+    if slew and out[OUT.u, j] != out[OUT.u_star, j]:
+        return st[STATE.pd_prev, j] + T * out[OUT.u, j]
+    return pd[j]
+
+
+@njit(cache=True, inline="always")
 def _tracking(axis, prm, st, p, out, slew, pd):  # pragma: no cover - compiled
     """The saturated PID on the reference ``r``: ``pd``, or (``slew``) ``p_d(k-1) + T u``."""
     n = p.shape[0]
     for j in range(n):
         K, B, L, T = prm[PARAM.K, j], prm[PARAM.B, j], prm[PARAM.L, j], prm[PARAM.T, j]
-        r = st[STATE.pd_prev, j] + T * out[OUT.u, j] if slew else pd[j]
+        r = _reference(st, out, T, slew, pd, j)
         da_new = T * (r - p[j])  # ∇a(k) = T e(k)
         out[OUT.f_star, j] = (
             L * (st[STATE.a, j] + da_new)
@@ -50,7 +64,7 @@ def _tracking(axis, prm, st, p, out, slew, pd):  # pragma: no cover - compiled
     free = np.sqrt(sq) <= prm[PARAM.F, 0]  # l2: the whole vector integrates, or none of it
     for j in range(n):
         T = prm[PARAM.T, j]
-        r = st[STATE.pd_prev, j] + T * out[OUT.u, j] if slew else pd[j]
+        r = _reference(st, out, T, slew, pd, j)
         da_new = T * (r - p[j])
         if (abs(out[OUT.f_star, j]) <= prm[PARAM.F, j]) if axis else free:
             st[STATE.a, j] += da_new  # conditional integration: held while saturated
