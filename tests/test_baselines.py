@@ -8,6 +8,8 @@ with the servos tick by tick on random sequences that saturate both bounds.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -109,14 +111,22 @@ def test_each_baseline_is_its_equations_tick_by_tick(name: str, gains: dict) -> 
             assert integral_held == saturated  # conditional integration held it every time
 
 
-def test_pid_sat_without_a_bound_is_pid_bit_for_bit() -> None:
+@pytest.mark.parametrize(
+    ("unbounded", "law"),
+    [(lambda: PIDSat(F=np.inf), PID), (lambda: SlewPID(V=np.inf), PIDSat)],
+    ids=["pid_sat-F=inf-is-pid", "slew_pid-V=inf-is-pid_sat"],
+)
+def test_a_baseline_without_its_bound_is_the_law_below_it_bit_for_bit(
+    unbounded: Any, law: Any
+) -> None:
     commands, positions = sequence(7, 2)
-    sat_free, pid = PIDSat(F=np.inf), PID()
-    for servo in (sat_free, pid):
+    free, plain = unbounded(), law()
+    for servo in (free, plain):
         servo.reset(positions[0])
     for pd, p in zip(commands, positions, strict=True):
-        assert np.array_equal(sat_free.step(pd, p), pid.step(pd, p))
-        assert np.array_equal(sat_free.integral, pid.integral)
+        assert np.array_equal(free.step(pd, p), plain.step(pd, p))
+        assert np.array_equal(free.integral, plain.integral)
+        assert np.array_equal(free.proxy, plain.proxy)
 
 
 @pytest.mark.parametrize("gains", [GAINS, AXIS], ids=["l2", "axis"])
@@ -209,13 +219,3 @@ def test_pid_sat_is_mujocos_position_actuator_with_a_force_range() -> None:
         np.testing.assert_allclose(d_mot.qpos, d_pos.qpos, rtol=0, atol=1e-9)
         np.testing.assert_allclose(d_mot.actuator_force, d_pos.actuator_force, atol=1e-6)
     assert saturated > 50 and abs(d_pos.qpos[0] - command) < 1e-3  # bound reached; arrived
-
-
-def test_slew_pid_without_a_bound_is_pid_sat_bit_for_bit() -> None:
-    commands, positions = sequence(11, 2)
-    slew, plain = SlewPID(V=np.inf), PIDSat()
-    for servo in (slew, plain):
-        servo.reset(positions[0])
-    for pd, p in zip(commands, positions, strict=True):
-        assert np.array_equal(slew.step(pd, p), plain.step(pd, p))
-        assert np.array_equal(slew.proxy, plain.proxy)

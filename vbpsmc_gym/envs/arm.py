@@ -444,7 +444,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             arena_floor=model.narena if model_file is None else _arena_floor(path, model),
             model_file=path, _stacklevel=4,
         )  # fmt: skip
-        if force_bound is None:  # PID's default bound is the space's F (_force_bound_for)
+        if force_bound is None and not np.all(np.isfinite(first.params[PARAM.F])):
+            # PID has no F: its force is counted against the space's (_force_bound_for).
             self.shield.set_servo(first, force_bound=self._force_bound_for(first))
         cfg = self.shield.cfg  # the reach task's rows: the action map and the reward's terms
         low, high = self.workspace

@@ -364,3 +364,17 @@ class Servo:
     def integral(self) -> np.ndarray:
         """The integral state ``a(k)`` (eq. 14a)."""
         return self._view(self.state[:, STATE.a]) if self.state is not None else self._view(None)
+
+
+class TracksCommand(Servo):
+    """A law whose ``proxy`` is the command it tracks (``p + ∇a/T = p_d``), also after a reset.
+
+    ``reset(p, p_d)`` starts at ``p`` with the previous command ``p_d`` (default ``p``):
+    ``∇a = T (p_d - p)``, so that ``e(k-1) = p_d - p`` (the baselines ``PIDSat``, ``Cascade``).
+    """
+
+    def reset(self, p: np.ndarray, p_d: np.ndarray | None = None) -> None:
+        """Start at ``p``, the previous command ``p_d`` (default ``p``): ``∇a = T (p_d - p)``."""
+        super().reset(p, p_d)
+        st = self.state
+        st[:, STATE.da] = self.params[PARAM.T] * (st[:, STATE.pd_prev] - st[:, STATE.p_prev])

@@ -27,7 +27,7 @@ from numba import njit
 
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.layouts import LAW, OUT, PARAM, STATE
-from vbpsmc_gym.servos.base import Servo, SlewPIDConfig
+from vbpsmc_gym.servos.base import SlewPIDConfig, TracksCommand
 from vbpsmc_gym.servos.sat import scaled_sat
 
 
@@ -58,11 +58,12 @@ def cascade_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
         st[STATE.pd_prev, j] = pd[j]
 
 
-class Cascade(Servo):
+class Cascade(TracksCommand):
     """Position loop (velocity reference bounded by ``V``) over a velocity PI loop (``F``).
 
     A baseline; see :mod:`vbpsmc_gym.servos.cascade` for the equations and the tuning.
-    ``u_star`` and ``u`` are the velocity reference before and after its bound.
+    ``u_star`` and ``u`` are the velocity reference before and after its bound; ``proxy`` is
+    the command, also after ``reset(p, p_d)`` (``∇a`` serves only the proxy here).
 
     Args:
         K, B, L, T: PID (34)'s gains and sampling interval, mapped onto the loops (above).
@@ -81,12 +82,3 @@ class Cascade(Servo):
     Config = SlewPIDConfig
     law = LAW.cascade
     name = "cascade"
-
-    def reset(self, p: np.ndarray, p_d: np.ndarray | None = None) -> None:
-        """Start at ``p`` with the previous command ``p_d`` (default ``p``), ``a = 0``.
-
-        ``∇a = T (p_d - p)`` only for the ``proxy``, which is the command, as after a tick.
-        """
-        super().reset(p, p_d)
-        st = self.state
-        st[:, STATE.da] = self.params[PARAM.T] * (st[:, STATE.pd_prev] - st[:, STATE.p_prev])

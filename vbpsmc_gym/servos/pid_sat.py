@@ -28,7 +28,7 @@ from numba import njit
 
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.layouts import LAW, OUT, PARAM, STATE
-from vbpsmc_gym.servos.base import PIDSatConfig, Servo, SlewPIDConfig
+from vbpsmc_gym.servos.base import PIDSatConfig, Servo, SlewPIDConfig, TracksCommand
 from vbpsmc_gym.servos.sat import scaled_sat
 
 
@@ -94,7 +94,7 @@ def slew_pid_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
     _tracking(axis, prm, st, p, out, True, pd)
 
 
-class PIDSat(Servo):
+class PIDSat(TracksCommand):
     """PID (34) with its force saturated at ``F`` and conditional integration (a baseline).
 
     See :mod:`vbpsmc_gym.servos.pid_sat` for the equations. ``reset(p, p_d)`` sets ``a = 0``,
@@ -119,12 +119,6 @@ class PIDSat(Servo):
     law = LAW.pid_sat
     name = "pid_sat"
     proxy_velocity = False
-
-    def reset(self, p: np.ndarray, p_d: np.ndarray | None = None) -> None:
-        """Start at ``p``, the previous command ``p_d`` (default ``p``): ``e(k-1) = p_d - p``."""
-        super().reset(p, p_d)
-        st = self.state
-        st[:, STATE.da] = self.params[PARAM.T] * (st[:, STATE.pd_prev] - st[:, STATE.p_prev])
 
 
 class SlewPID(Servo):
