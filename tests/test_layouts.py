@@ -51,7 +51,9 @@ def test_an_unknown_law_id_raises_instead_of_running_another_law() -> None:
     prm = np.ones((len(layouts.PARAM), 2))
     st, out = np.zeros((1, 4, 2)), np.zeros((1, 4, 2))
     with pytest.raises(ValueError, match="unknown servo law id"):
-        step_rows(-1, 0, False, prm, st, np.ones((1, 2)), np.zeros((1, 2)), out)
+        step_rows(
+            -1, 0, False, prm, st, np.ones((1, 2)), np.zeros((1, 2)), out, np.zeros((1, 3, 2))
+        )
 
 
 # An event defined here and registered through the public API: it records what its

@@ -19,6 +19,8 @@ _BENCH_COLUMNS = {
                               "raw_same_trajectory_us_per_arm"} | _RATIOS),
     "breakdown": ({"servo", "space"}, {"env_step_us", "compiled_step_us",
                                        "servo_and_bookkeeping_us", "python_us"}),
+    "baselines": ({"servo", "space"}, _TIMES | _RATIOS),
+    "generator": ({"servo"}, {"plan_per_step_us", "plan_per_tick_us"}),
     "no_timers": ({"servo", "space"}, _TIMES | _RATIOS),
     "no_timers_skip_parked": ({"servo", "space"}, _TIMES | _RATIOS | {"physics_saved"}),
 }  # fmt: skip
@@ -34,7 +36,8 @@ def test_bench_writes_every_table(tmp_path: Path) -> None:
 
     out = tmp_path / "bench.json"
     bench.main(["--steps", "20", "--repeats", "1", "--servos", "vbpsmc", "--spaces", "task",
-                "--substeps", "10", "--num-envs", "2", "--json", str(out)])  # fmt: skip
+                "--substeps", "10", "--num-envs", "2", "--baselines", "otg_pid", "--json",
+                str(out)])  # fmt: skip
     rows = json.loads(out.read_text())
 
     def labels(table: str, **values: object) -> tuple:
@@ -46,6 +49,8 @@ def test_bench_writes_every_table(tmp_path: Path) -> None:
     assert found == sorted([*(labels("single", env=env, **one) for env in ("raw", "reset", "make")),
                             labels("substeps", substeps=10), labels("vector", num_envs=2),
                             labels("breakdown", **one), labels("no_timers", **one),
+                            labels("baselines", servo="otg_pid", space="task"),
+                            labels("generator", servo="otg_pid"),
                             labels("no_timers_skip_parked", **one)])  # fmt: skip
     for r in rows:
         label_keys, columns = _BENCH_COLUMNS[r["table"]]

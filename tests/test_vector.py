@@ -18,6 +18,7 @@ from vbpsmc_gym.envs.vector import VBPSMCArmVectorEnv
         {},
         {"servo": "pid", "space": "joint"},
         {"servo": "psmc", "record_substeps": True, "control_dt": 0.01},
+        {"servo": "otg_pid", "record_substeps": True},  # its reference planned in Python
     ],
 )
 def test_vector_env_equals_sync_vector_env(kwargs: dict) -> None:
@@ -434,7 +435,8 @@ def test_diverged_arm_records_only_the_ticks_it_ran(n: int) -> None:
     ("faults", "skip"),
     [("medium", False), ("hard", False), (["power_loss", "command_delay"], False), ("hard", True)],
 )
-def test_vector_env_with_events_equals_sync_vector_env(faults, skip: bool) -> None:
+@pytest.mark.parametrize("servo", ["vbpsmc", "otg_pid"])
+def test_vector_env_with_events_equals_sync_vector_env(faults, skip: bool, servo: str) -> None:
     """The event wrappers' hooks around the batched step: the same as wrapped single envs.
 
     Also with ``skip_parked_collisions`` on the native side only: it changes no number.
@@ -445,11 +447,10 @@ def test_vector_env_with_events_equals_sync_vector_env(faults, skip: bool) -> No
 
     n = 3
     native = gym.make_vec("VBPSMCArm-v0", num_envs=n, vectorization_mode="vector_entry_point",
-                          faults=faults, record_substeps=True,
+                          faults=faults, record_substeps=True, servo=servo,
                           skip_parked_collisions=skip)  # fmt: skip
-    sync = SyncVectorEnv(
-        [lambda: apply_faults(gym.make("VBPSMCArm-v0", record_substeps=True), faults)] * n
-    )
+    arm = {"record_substeps": True, "servo": servo}
+    sync = SyncVectorEnv([lambda: apply_faults(gym.make("VBPSMCArm-v0", **arm), faults)] * n)
     assert_same(native.reset(seed=5), sync.reset(seed=5))
     rng = np.random.default_rng(3)
     seen = set()

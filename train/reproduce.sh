@@ -2,7 +2,7 @@
 # Reproduce train/results/: 3 servos x 3 seeds of PPO (300k steps each, two runs at a time on
 # 2 cores), final evaluation (100 episodes with the training servo), the train-with x
 # deploy-with matrix (20 episodes per cell and seed, faults none and medium; deployed also
-# through the baselines pid_sat, slew_pid and cascade), and the summary.
+# through the baselines pid_sat, slew_pid, cascade and otg_pid), and the summary.
 # About 10 minutes on an idle 2-core machine. Usage: bash train/reproduce.sh [RUNS_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -22,7 +22,7 @@ for run in "$RUNS"/VBPSMCArm-v0__*__*; do
   servo=$(basename "$run" | awk -F'__' '{print $2}' | cut -d- -f1)  # vbpsmc-joint: vbpsmc
   $PY train/evaluate.py "$run" --servos "$servo" --faults none --episodes 100 --workers 2 \
     --no-plots --out "$run/eval_final" > /dev/null
-  $PY train/evaluate.py "$run" --servos pid psmc vbpsmc pid_sat slew_pid cascade \
+  $PY train/evaluate.py "$run" --servos pid psmc vbpsmc pid_sat slew_pid cascade otg_pid \
     --faults none medium --episodes 20 \
     --workers 2 --no-plots --out "$run/eval_matrix" > /dev/null
 done

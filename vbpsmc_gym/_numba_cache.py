@@ -37,6 +37,7 @@ KERNEL_SOURCES = (
     "servos/vbpsmc.py",
     "servos/pid_sat.py",
     "servos/cascade.py",
+    "servos/otg_pid.py",
     "servos/kernels.py",
     "envs/_mjcall.py",
     "envs/_kernels.py",

@@ -12,7 +12,10 @@
 4. where a single env's step goes beyond the physics: the compiled step with MuJoCo's
    ``mj_step1``/``mj_step2`` swapped for an empty function (the servo and its bookkeeping), and
    ``env.step`` against the compiled step alone (the Python side);
-5. VB-PSMC again without MuJoCo's profiling timers, and then also with
+5. the baselines (``pid_sat``, ``slew_pid``, ``cascade``, ``otg_pid``) in task space as in 1.,
+   and what ``otg_pid``'s reference generator costs: its Python plan of a step's ticks
+   (Ruckig), timed alone on a new command every step;
+6. VB-PSMC again without MuJoCo's profiling timers, and then also with
    ``skip_parked_collisions`` (as ``train/ppo.py`` runs it), its raw physics likewise (without
    collision detection, and without the constraint stage, which the env skips while no joint
    is at a limit: the bench's trajectories reach none): what the skipped stages save of the
@@ -258,6 +261,27 @@ def measure_vector(n_envs: int, steps: int, repeats: int) -> dict[str, float]:
             "ratio_same_trajectory": t_env / t_traj}  # fmt: skip
 
 
+def measure_generator(steps: int, repeats: int, nsub: int = 20) -> dict[str, float]:
+    """``otg_pid``'s plan of ``nsub`` ticks (Ruckig, in Python), a new command every step.
+
+    Where the command changes Ruckig plans a trajectory (``calculate``); every tick samples it.
+    """
+    from vbpsmc_gym.layouts import REF
+
+    servo = SERVOS["otg_pid"](V=0.25, A=1.25, J=62.5)
+    servo.reset(np.zeros(2))
+    commands = np.random.default_rng(0).uniform(-0.3, 0.3, (steps, 2))
+    out = np.empty((nsub, len(REF), 2))
+
+    def run(n: int) -> None:
+        for i in range(n):
+            servo.plan(commands[i % steps], out)
+
+    run(50)
+    (t,) = _interleaved([lambda: run(steps)], repeats)
+    return {"plan_per_step_us": t / steps * 1e6, "plan_per_tick_us": t / steps / nsub * 1e6}
+
+
 def measure_breakdown(servo: str, space: str, steps: int, repeats: int) -> dict[str, float]:
     """The parts of one env step beyond the physics, in seconds per step.
 
@@ -307,6 +331,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--servos", nargs="+", default=["vbpsmc", "psmc", "pid"], choices=list(SERVOS)
     )
+    parser.add_argument(
+        "--baselines", nargs="*", default=["pid_sat", "slew_pid", "cascade", "otg_pid"],
+        choices=list(SERVOS), help="servos of table 5 (task space, the env itself)",
+    )  # fmt: skip
     parser.add_argument("--spaces", nargs="+", default=["task", "joint"], choices=list(SPACES))
     parser.add_argument("--substeps", nargs="+", type=int, default=[10, 20, 50])
     parser.add_argument("--num-envs", nargs="+", type=int, default=[1, 4, 16, 64])
@@ -361,10 +389,28 @@ def main(argv: list[str] | None = None) -> None:
         "Batch x20: mujoco.batch.Batch from the home keyframe on all cores; same traj.: "
         "mujoco.rollout of the arms' trajectories on as many threads as the vector env."
     )
+    if args.baselines:
+        print(f"\n{'servo':8} {'env.step':>9} {'mj_step x20':>11} {'ratio':>6} {'same traj.':>10}"
+              f" {'ratio':>6}  (the baselines, task space)")  # fmt: skip
+    for servo in args.baselines:
+        r = measure(servo, "task", args.steps, args.repeats)
+        rows.append({"table": "baselines", "servo": servo, "space": "task", **r})
+        print(f"{servo:8} {r['env_step_us']:7.1f}us {r['raw_mj_step_us']:9.1f}us "
+              f"{r['ratio']:6.2f} {r['raw_same_trajectory_us']:8.1f}us "
+              f"{r['ratio_same_trajectory']:6.2f}")  # fmt: skip
+    if "otg_pid" in args.baselines:
+        r = measure_generator(args.steps, args.repeats)
+        rows.append({"table": "generator", "servo": "otg_pid", **r})
+        print(
+            f"otg_pid's reference generator alone (Ruckig, in Python): "
+            f"{r['plan_per_step_us']:.1f}us a step, {r['plan_per_tick_us']:.2f}us a tick"
+        )
     print(f"\nWhere env.step goes beyond the physics:\n{'servo':8} {'space':6} {'env.step':>9} "
           f"{'compiled':>9} {'of which servo+bookkeeping':>26} {'Python':>7}")  # fmt: skip
     for space in args.spaces:
-        for servo in args.servos:
+        # A servo with a reference generator plans in Python before the compiled call: its
+        # share is table 5's.
+        for servo in (s for s in args.servos if not SERVOS[s].generates_reference):
             r = measure_breakdown(servo, space, args.steps, args.repeats)
             rows.append({"table": "breakdown", "servo": servo, "space": space, **r})
             print(f"{servo:8} {space:6} {r['env_step_us']:7.1f}us {r['compiled_step_us']:7.1f}us "

@@ -45,9 +45,9 @@ WINDOW_EVENTS = ("command_spike", "power_loss")
 #: with VB-PSMC metric by metric.
 PAPER_SERVOS = ("pid", "psmc", "vbpsmc")
 LABELS = {"pid": "PID", "psmc": "PSMC", "vbpsmc": "VB-PSMC", "pid_sat": "PID+sat",
-          "slew_pid": "slew PID", "cascade": "cascade"}  # fmt: skip
+          "slew_pid": "slew PID", "cascade": "cascade", "otg_pid": "Ruckig+PID"}  # fmt: skip
 COLOURS = {"pid": "tab:red", "psmc": "tab:orange", "vbpsmc": "tab:blue", "pid_sat": "tab:purple",
-           "slew_pid": "tab:green", "cascade": "tab:brown"}  # fmt: skip
+           "slew_pid": "tab:green", "cascade": "tab:brown", "otg_pid": "tab:olive"}  # fmt: skip
 #: The metrics on which the report compares each baseline with VB-PSMC (lower is better), and
 #: the faults where each one says something (None: every fault).
 BASELINE_METRICS: dict[str, tuple[str, tuple[str, ...] | None]] = {
@@ -415,7 +415,7 @@ def label(servo: str) -> str:
 
 
 #: Colours for laws of one's own, picked by name (the same law, the same colour, every run).
-SPARE_COLOURS = ("tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+SPARE_COLOURS = ("tab:pink", "tab:cyan", "tab:gray", "gold")
 
 
 def colour(servo: str) -> str:

@@ -8,7 +8,8 @@ named fields; unlike it, the fields are offsets into one flat array, which is wh
 one-argument step needs.
 
 * :data:`PARAM`, :data:`STATE`, :data:`OUT`: the rows of a servo's ``params`` ``(7, n)``,
-  ``state`` and ``out`` ``(m, 4, n)`` arrays (:mod:`vbpsmc_gym.servos.base`);
+  ``state`` and ``out`` ``(m, 4, n)`` arrays (:mod:`vbpsmc_gym.servos.base`); :data:`REF`:
+  those of a reference generator's state (``otg_pid``);
 * :data:`STATS`: the per-step statistics that ``info`` is made of;
 * :data:`CFG`: the rows of the loop's float configuration ``(len(CFG), width)``;
 * :data:`INDEX`: the rows of the loop's MuJoCo indices ``(len(INDEX), nj)``;
@@ -50,7 +51,7 @@ def offsets(fields: Sequence[tuple[str, int]]) -> tuple[dict[str, slice], int]:
 #: The compiled servo laws by name, and their ids (``Servo.law``). The registry
 #: :data:`vbpsmc_gym.servos.SERVOS` has these names, in this order; the compiled dispatch
 #: (:func:`vbpsmc_gym.servos.kernels.tick`) raises for any other id.
-LAW = rows("Laws", ("pid", "psmc", "vbpsmc", "pid_sat", "slew_pid", "cascade"))
+LAW = rows("Laws", ("pid", "psmc", "vbpsmc", "pid_sat", "slew_pid", "cascade", "otg_pid"))
 #: The law id of a servo whose tick is a compiled function of its own (``Servo.kernel``, made
 #: by :func:`vbpsmc_gym.servos.compiled_law`), which the loop calls through its address.
 EXTERNAL_LAW = len(LAW)
@@ -60,6 +61,9 @@ PARAM = rows("ParamRows", ("K", "B", "L", "T", "F", "H", "V"))
 STATE = rows("StateRows", ("a", "da", "p_prev", "pd_prev"))
 #: Rows of a servo's outputs at the last tick: ``f(k)``, ``u*(k)``, ``f*(k)``, ``u(k)``.
 OUT = rows("OutRows", ("f", "u_star", "f_star", "u"))
+#: Rows of a reference generator's state at a tick (``otg_pid``: Ruckig's): the reference
+#: ``r(k)``, its velocity and its acceleration, which the law tracks (other laws: unused).
+REF = rows("RefRows", ("r", "v", "acc"))
 
 # ----------------------------------------------------------------------------- the loop
 #: Statistics of one env step. ``rate`` and ``dist`` are the inputs of the rewards: the
@@ -149,16 +153,19 @@ OBS = namedtuple("Observation", OBS_SLICES)(*(s.start for s in OBS_SLICES.values
 #: action), ``obs_low``/``obs_high``/``obs``, ``proxy``, ``counts`` (int64, :data:`VIOLATIONS`'
 #: order), ``flags`` (the model's ``opt.disableflags``, int32, where the step switches collisions,
 #: ``skip_parked_collisions``; else empty), ``mocap``/``home`` (the obstacle's ``mocap_pos`` and its
-#: parked position), ``limits`` (:data:`LIMIT`). Then MuJoCo's disable bits and the model's own
-#: values of them (``contact_bit``/``contact_own``, ``constraint_bit``/``constraint_own``, int32),
-#: and ``cons``: whether the step switches the constraint stage too.
+#: parked position), ``limits`` (:data:`LIMIT`), ``ref`` (a reference generator's ticks of the
+#: step, ``(n_sub, len(REF), n)``, planned before them; other laws: unused). Then MuJoCo's
+#: disable bits and the model's own values of them (``contact_bit``/``contact_own``,
+#: ``constraint_bit``/``constraint_own``, int32), ``cons``: whether the step switches the
+#: constraint stage too, and ``begun``: whether the step's
+#: :func:`~vbpsmc_gym.envs._kernels.begin` has run already (before the plan of ``ref``).
 LOOP_FIELDS = (
     "fn_step1", "fn_step2", "model", "data", "n_sub", "law", "law_fn", "axis", "joint_space",
     "record", "noisy", "has_task", "site", "sensor_adr", "warnings0", "params", "state", "out",
     "cmd", "p", "xpos", "xanchor", "xaxis", "qpos", "qvel", "ctrl", "index", "cfg", "stats", "jac",
     "rec", "rec_cols", "noise", "sensor", "warn", "warn_ids", "goal", "action", "act_in",
     "obs_low", "obs_high", "obs", "proxy", "counts", "flags", "mocap", "home", "limits",
-    "contact_bit", "contact_own", "cons", "constraint_bit", "constraint_own",
+    "ref", "contact_bit", "contact_own", "cons", "constraint_bit", "constraint_own", "begun",
 )  # fmt: skip
 #: The loop's arrays, scalars and switches by name, as the compiled kernels receive them.
 Loop = namedtuple("Loop", LOOP_FIELDS)

@@ -44,7 +44,17 @@ import numpy as np
 
 from vbpsmc_gym.envs import _kernels as kern
 from vbpsmc_gym.envs import _mjcall
-from vbpsmc_gym.layouts import CFG, CTX, INDEX, LIMIT, PARAM, STATS, VIOLATIONS, record_offsets
+from vbpsmc_gym.layouts import (
+    CFG,
+    CTX,
+    INDEX,
+    LIMIT,
+    PARAM,
+    REF,
+    STATS,
+    VIOLATIONS,
+    record_offsets,
+)
 from vbpsmc_gym.robot import (
     DIVERGENCE_WARNINGS,
     HINGE,
@@ -360,18 +370,20 @@ class Shield:
             ValueError: Where a servo law's own kernel raised (the shield needs a reset).
         """
         self._bind_if_stale()
+        if self.servo.generates_reference:
+            self.plan()
         if not self.python_loop:
             try:
                 kern.run_row(self._ctx)
             except ValueError:  # a servo law's kernel raised: the step stopped half-way
-                self._needs_reset = True
+                self._stopped()
                 raise
             return
         full = self._warning_count(_ARENA_FULL)
         try:
             kern.python_loop(self.model, self.data, self._ctx, self.n_substeps)
         except (mujoco.FatalError, ValueError):
-            self._needs_reset = True  # the step stopped half-way: MjData is inconsistent
+            self._stopped()  # the step stopped half-way: MjData is inconsistent
             raise
         if self._warning_count(_ARENA_FULL) != full:  # one text: Python's filter shows it once
             warnings.warn(
@@ -382,6 +394,30 @@ class Shield:
                 RuntimeWarning,
                 stacklevel=3,
             )
+
+    def plan(self) -> None:
+        """Begin the step, then plan its ticks' reference (a servo with a reference generator).
+
+        The step's beginning (the task's action becomes the held command) runs compiled
+        first, then the servo's generator plans the ticks on that command in Python
+        (:meth:`~vbpsmc_gym.servos.Servo.plan`); the loop runs them without beginning again.
+        :meth:`run` calls this; a vector env calls it for each arm before its compiled call.
+
+        Raises:
+            ValueError: Where the generator found no reference (the shield needs a reset).
+        """
+        kern.begin_row(self._ctx)
+        self._ctx[CTX.begun] = 1
+        try:
+            self.servo.plan(self._command, self._ref)
+        except ValueError:
+            self._stopped()
+            raise
+
+    def _stopped(self) -> None:
+        """A step stopped half-way: the next must begin anew, after a reset."""
+        self._ctx[CTX.begun] = 0
+        self._needs_reset = True
 
     def info_of(self, stats: list[float], t0: float) -> dict[str, Any]:
         """The step's info from its statistics ``stats`` (``self.stats.tolist()``).
@@ -584,7 +620,7 @@ class Shield:
         self._bind()
 
     # What points into MjData's memory or holds addresses: derived anew, never pickled.
-    _DERIVED = ("_ctx", "_held", "_bound", "_decided_for", "_opt", "_task")
+    _DERIVED = ("_ctx", "_held", "_bound", "_decided_for", "_opt", "_task", "_ref")
 
     def _attach(self) -> None:
         """A fresh context row and views (at creation and unpickling); bound at first use."""
@@ -594,6 +630,8 @@ class Shield:
         self._decided_for = self._model  # the model whose arena chose the loop
         self._opt = self._model.opt  # for the tasks' check of the timestep at every step
         self._task = None
+        # A reference generator's ticks of the coming step (otg_pid), planned before them.
+        self._ref = np.zeros((self.n_substeps, len(REF), self.n))
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: everything but the addresses (a task re-attaches)."""
@@ -646,7 +684,7 @@ class Shield:
             "cmd": self._command, "p": self._p, "index": self.index, "cfg": self.cfg,
             "stats": self.stats, "jac": self._jac, "rec": rec, "rec_cols": self._rec_cols,
             "noise": self.noise, "warn_ids": self._warn_ids, "proxy": self.proxy,
-            "counts": self.counts, "limits": self.limits,
+            "counts": self.counts, "limits": self.limits, "ref": self._ref,
         })  # fmt: skip
         values.update({
             "n_sub": self.n_substeps, "joint_space": self.joint_space,

@@ -42,6 +42,7 @@ from vbpsmc_gym.layouts import (
     PARAM,
     RECORD,
     RECORD_SCALARS,
+    REF,
     STATE,
     STATS,
     VIOLATIONS,
@@ -54,6 +55,7 @@ from vbpsmc_gym.servos.kernels import tick as servo_tick
 # Sizes of the layouts, as ints (numba's len() of a named tuple is not a constant).
 N_STATS, N_PARAM, N_STATE, N_OUT = len(STATS), len(PARAM), len(STATE), len(OUT)
 N_INDEX, N_CFG, N_LIMIT, N_RECORD = len(INDEX), len(CFG), len(LIMIT), len(RECORD)
+N_REF = len(REF)
 VIOLATION_COLUMNS = tuple(VIOLATIONS.values())
 N_COUNTS = len(VIOLATIONS)
 
@@ -192,7 +194,7 @@ def tick(lp, i):  # pragma: no cover - compiled
             else:
                 for j in range(n):
                     p[j] += jacp[j, k] * dq
-    servo_tick(lp.law, lp.law_fn, lp.axis, lp.params, st, lp.cmd, p, out)
+    servo_tick(lp.law, lp.law_fn, lp.axis, lp.params, st, lp.cmd, p, out, lp.ref[i])
     power = cfg[CFG.power, 0]
     for k in range(nj):
         if lp.joint_space:
@@ -381,9 +383,11 @@ def run_substeps(lp):  # pragma: no cover - compiled
     """One env step: :func:`begin`, ``lp.n_sub`` ticks with MuJoCo in between, :func:`end`.
 
     Stops early, with ``stats.unstable = 1``, as soon as MuJoCo reports a diverged state;
-    ``stats.n_done`` holds the number of ticks run.
+    ``stats.n_done`` holds the number of ticks run. ``begin`` is left out where it has run
+    already (``lp.begun``: before a reference generator planned the ticks).
     """
-    begin(lp)
+    if not lp.begun:
+        begin(lp)
     for i in range(lp.n_sub):
         tick(lp, i)
         call_model_data(lp.fn_step2, lp.model, lp.data)
@@ -468,18 +472,24 @@ def loop_of(c):  # pragma: no cover - compiled
         mocap=carray(_f64_ptr(c[CTX.mocap]), 3),
         home=carray(_f64_ptr(c[CTX.home]), 3),
         limits=carray(_f64_ptr(c[CTX.limits]), (N_LIMIT, nj)),
+        ref=carray(_f64_ptr(c[CTX.ref]), (c[CTX.n_sub], N_REF, n)),
         contact_bit=np.int32(c[CTX.contact_bit]),
         contact_own=np.int32(c[CTX.contact_own]),
         cons=c[CTX.cons] != 0,
         constraint_bit=np.int32(c[CTX.constraint_bit]),
         constraint_own=np.int32(c[CTX.constraint_own]),
+        begun=c[CTX.begun] != 0,
     )
 
 
 @njit(cache=True)
 def run_row(c):  # pragma: no cover - compiled
-    """:func:`run_substeps` on the loop of the context row ``c`` (one env step)."""
+    """:func:`run_substeps` on the loop of the context row ``c`` (one env step).
+
+    Clears ``begun``: the next step begins anew.
+    """
     run_substeps(loop_of(c))
+    c[CTX.begun] = 0
 
 
 def write_row(
@@ -545,7 +555,9 @@ def python_loop(model: Any, data: Any, c: np.ndarray, n_substeps: int) -> None:
     ``mj_step2`` and ``mj_step1`` called from Python, so that MuJoCo's errors raise
     (``mujoco.FatalError``) instead of ending the process. Bit-identical to :func:`run_row`.
     """
-    begin_row(c)
+    if not c[CTX.begun]:
+        begin_row(c)
+    c[CTX.begun] = 0
     for i in range(n_substeps):
         tick_row(c, i)
         mujoco.mj_step2(model, data)

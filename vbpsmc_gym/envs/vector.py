@@ -217,6 +217,7 @@ class _Advance(NamedTuple):
 
 _NEEDS_RESET = operator.attrgetter("_needs_reset")
 _SENSOR_NOISE = operator.attrgetter("_sensor_noise")
+_GENERATES_REFERENCE = operator.attrgetter("servo.generates_reference")
 
 
 def _events_of(env: gym.Env) -> list[Any]:
@@ -454,6 +455,10 @@ class VBPSMCArmVectorEnv(VectorEnv):
                     env._draw_noise()  # into its row of self._noise
         for bind_if_stale in self._bind_checks:
             bind_if_stale()
+        if any(map(_GENERATES_REFERENCE, shields)):  # the reference generators run in Python
+            for i in np.flatnonzero(stepping):
+                if shields[i].servo.generates_reference:
+                    shields[i].plan()
         t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
         # Every arm's physics and servo, its rewards and info entries: one compiled call. For the
         # arms reset instead every entry is 0 (and masked out of the info, as in SyncVectorEnv).

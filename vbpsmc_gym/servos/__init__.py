@@ -6,7 +6,8 @@
 
 and the baselines practitioners use, not from the paper: :class:`PIDSat` (PID with a
 saturated force and conditional integration), :class:`SlewPID` (a slew-limited command
-tracked by it) and :class:`Cascade` (a position loop over a velocity PI loop);
+tracked by it), :class:`Cascade` (a position loop over a velocity PI loop) and
+:class:`OTGPID` (a jerk-limited reference from Ruckig, tracked by the saturated PID);
 
 sharing :func:`sat` (eq. 3). :func:`make_servo` builds one by name. A law of one's own
 (a ``Servo`` subclass whose ``kernel`` is made by :func:`compiled_law`) joins them with
@@ -19,7 +20,9 @@ from typing import Any
 
 from vbpsmc_gym.layouts import EXTERNAL_LAW, LAW
 from vbpsmc_gym.servos.base import (
+    OTG_GAINS,
     PAPER_GAINS,
+    OTGPIDConfig,
     PIDConfig,
     PIDSatConfig,
     PSMCConfig,
@@ -29,6 +32,7 @@ from vbpsmc_gym.servos.base import (
 )
 from vbpsmc_gym.servos.cascade import Cascade
 from vbpsmc_gym.servos.kernels import compiled_law, is_law_kernel
+from vbpsmc_gym.servos.otg_pid import OTGPID
 from vbpsmc_gym.servos.pid import PID
 from vbpsmc_gym.servos.pid_sat import PIDSat, SlewPID
 from vbpsmc_gym.servos.psmc import PSMC
@@ -38,7 +42,7 @@ from vbpsmc_gym.servos.vbpsmc import VBPSMC
 #: The servo laws by name; each built-in one's compiled law id is its name's in :data:`LAW`
 #: (:func:`register_servo` adds others).
 SERVOS: dict[str, type[Servo]] = {
-    cls.name: cls for cls in (PID, PSMC, VBPSMC, PIDSat, SlewPID, Cascade)
+    cls.name: cls for cls in (PID, PSMC, VBPSMC, PIDSat, SlewPID, Cascade, OTGPID)
 }
 if any(getattr(LAW, name, None) != cls.law for name, cls in SERVOS.items()):  # pragma: no cover
     raise ImportError("vbpsmc_gym.servos.SERVOS and vbpsmc_gym.layouts.LAW disagree")
@@ -102,12 +106,15 @@ def make_servo(name: str, **params: Any) -> Servo:
 
 
 __all__ = [
+    "OTGPID",
+    "OTG_GAINS",
     "PAPER_GAINS",
     "PID",
     "PSMC",
     "SERVOS",
     "VBPSMC",
     "Cascade",
+    "OTGPIDConfig",
     "PIDConfig",
     "PIDSat",
     "PIDSatConfig",

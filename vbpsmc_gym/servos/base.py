@@ -19,7 +19,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from vbpsmc_gym.layouts import EXTERNAL_LAW, OUT, PARAM, STATE
+from vbpsmc_gym.layouts import EXTERNAL_LAW, OUT, PARAM, REF, STATE
 from vbpsmc_gym.servos.sat import NORMS
 
 Gain = float | tuple[float, ...]
@@ -172,6 +172,37 @@ class SlewPIDConfig(PIDSatConfig):
     _bounds: ClassVar[tuple[str, ...]] = ("F", "V")
 
 
+#: The defaults of the trajectory generator's limits (``otg_pid``), not from the paper: the
+#: acceleration ``A = V/H`` with which VB-PSMC's own approach starts to slow down (its proxy
+#: speed ``||e||/H`` below ``V``), and a jerk ``J = 10 A/H`` that builds it up in ``H/10``.
+OTG_GAINS: dict[str, float] = {
+    "A": PAPER_GAINS["V"] / PAPER_GAINS["H"],
+    "J": 10.0 * (PAPER_GAINS["V"] / PAPER_GAINS["H"]) / PAPER_GAINS["H"],
+}
+
+
+@dataclass(frozen=True)
+class OTGPIDConfig(SlewPIDConfig):
+    """Gains of the trajectory-generator PID baseline: the slew PID's plus Ruckig's limits.
+
+    ``V`` is the reference's velocity bound here, finite (Ruckig needs every limit).
+
+    Attributes:
+        A: Magnitude limit on the reference's acceleration [m/s²] (joint space: rad/s²).
+        J: Magnitude limit on the reference's jerk [m/s³] (joint space: rad/s³).
+    """
+
+    A: Gain = OTG_GAINS["A"]
+    J: Gain = OTG_GAINS["J"]
+
+    _bounds: ClassVar[tuple[str, ...]] = ("F",)
+
+
+# A law without a reference generator: the reference the kernels are passed (and never read),
+# by shape.
+_NO_REFERENCE: dict[tuple[int, int, int], np.ndarray] = {}
+
+
 class Servo:
     """Base class of the servo laws: a small stateful object like simple-pid's ``PID``.
 
@@ -196,6 +227,9 @@ class Servo:
     name: ClassVar[str] = ""
     #: Whether the law has a proxy velocity ``u*``, ``u`` (PID: NaN).
     proxy_velocity: ClassVar[bool] = True
+    #: Whether a reference generator runs in Python before each tick (``otg_pid``): a loop
+    #: then asks its :meth:`plan` for the ticks of a step before running them.
+    generates_reference: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         """A class defining a ``kernel`` runs it: its law id is the external one."""
@@ -324,9 +358,25 @@ class Servo:
         from vbpsmc_gym.servos.kernels import step_rows
 
         pd2, p2 = self._check(p_d, "p_d"), self._check(p, "p")
+        ref = self._advance_reference(pd2)
         step_rows(self.law, self.kernel_address, self.axis_norm, self.params, self.state, pd2,
-                  p2, self.out)  # fmt: skip
+                  p2, self.out, ref)  # fmt: skip
         return self._view(self.out[:, OUT.f])
+
+    def _advance_reference(self, pd: np.ndarray) -> np.ndarray:
+        """Every row's reference for this tick from its generator (none: zeros, unread)."""
+        shape = (pd.shape[0], len(REF), pd.shape[1])
+        if shape not in _NO_REFERENCE:
+            _NO_REFERENCE[shape] = np.zeros(shape)
+        return _NO_REFERENCE[shape]
+
+    def plan(self, p_d: np.ndarray, out: np.ndarray) -> None:
+        """A reference generator's next ticks (see :attr:`generates_reference`); none here.
+
+        Raises:
+            TypeError: This law has no reference generator.
+        """
+        raise TypeError(f"{type(self).__name__} has no reference generator to plan")
 
     def _view(self, rows: np.ndarray) -> np.ndarray:
         if self.state is None:

@@ -19,6 +19,7 @@ from numba.extending import intrinsic
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.layouts import EXTERNAL_LAW, LAW, OUT, PARAM, STATE
 from vbpsmc_gym.servos.cascade import cascade_tick
+from vbpsmc_gym.servos.otg_pid import otg_pid_tick
 from vbpsmc_gym.servos.pid import pid_tick
 from vbpsmc_gym.servos.pid_sat import pid_sat_tick, slew_pid_tick
 from vbpsmc_gym.servos.psmc import psmc_tick
@@ -59,11 +60,13 @@ def _call_law(typingctx, fn, axis, n, prm, st, pd, p, out):  # pragma: no cover 
 
 
 @njit(cache=True, inline="always")
-def tick(law, fn, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
+def tick(law, fn, axis, prm, st, pd, p, out, ref):  # pragma: no cover - compiled
     """One tick of law ``law`` (:data:`~vbpsmc_gym.layouts.LAW`) for one vector.
 
-    ``fn``: the address of an external law's kernel (``law`` = ``EXTERNAL_LAW``), else 0.
-    Every array is C-contiguous (the loop's, or rows of ``Servo``'s).
+    ``fn``: the address of an external law's kernel (``law`` = ``EXTERNAL_LAW``), else 0;
+    ``ref``: the tick's reference from a generator (:data:`~vbpsmc_gym.layouts.REF`, made in
+    Python before the tick: ``otg_pid``; the other laws do not read it). Every array is
+    C-contiguous (the loop's, or rows of ``Servo``'s).
 
     Raises:
         ValueError: For a law id with no kernel (no fallback to another law), or an external
@@ -81,6 +84,8 @@ def tick(law, fn, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
         slew_pid_tick(axis, prm, st, pd, p, out)
     elif law == LAW.cascade:
         cascade_tick(axis, prm, st, pd, p, out)
+    elif law == LAW.otg_pid:
+        otg_pid_tick(axis, prm, st, pd, p, out, ref)
     elif law == EXTERNAL_LAW and fn != 0:
         axis_flag = np.int64(1 if axis else 0)
         if _call_law(fn, axis_flag, np.int64(p.shape[0]), prm, st, pd, p, out) != 0:
@@ -90,10 +95,13 @@ def tick(law, fn, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def step_rows(law, fn, axis, prm, st, pd, p, out):  # pragma: no cover - compiled
-    """One tick for every row of ``(m, n)`` inputs with ``(m, 4, n)`` state and outputs."""
+def step_rows(law, fn, axis, prm, st, pd, p, out, ref):  # pragma: no cover - compiled
+    """One tick for every row of ``(m, n)`` inputs with ``(m, 4, n)`` state and outputs.
+
+    ``ref``: every row's reference of the tick ``(m, len(REF), n)`` (see :func:`tick`).
+    """
     for i in range(p.shape[0]):
-        tick(law, fn, axis, prm, st[i], pd[i], p[i], out[i])
+        tick(law, fn, axis, prm, st[i], pd[i], p[i], out[i], ref[i])
 
 
 def compiled_law(law_tick: Callable[..., None]) -> Any:

@@ -47,8 +47,7 @@ def _reference(st, out, T, slew, pd, j):  # pragma: no cover - compiled
 @njit(cache=True, inline="always")
 def _tracking(axis, prm, st, p, out, slew, pd):  # pragma: no cover - compiled
     """The saturated PID on the reference ``r``: ``pd``, or (``slew``) ``p_d(k-1) + T u``."""
-    n = p.shape[0]
-    for j in range(n):
+    for j in range(p.shape[0]):
         K, B, L, T = prm[PARAM.K, j], prm[PARAM.B, j], prm[PARAM.L, j], prm[PARAM.T, j]
         r = _reference(st, out, T, slew, pd, j)
         da_new = T * (r - p[j])  # ∇a(k) = T e(k)
@@ -57,20 +56,30 @@ def _tracking(axis, prm, st, p, out, slew, pd):  # pragma: no cover - compiled
             + K * da_new / T
             + B * (da_new - st[STATE.da, j]) / (T * T)
         )
+        st[STATE.pd_prev, j] = r  # the reference, which v_d(k+1) differentiates
+    saturate_and_integrate(axis, prm, st, p, out)
+
+
+@njit(cache=True, inline="always")
+def saturate_and_integrate(axis, prm, st, p, out):  # pragma: no cover - compiled
+    """``f(k) = F sat(f*(k)/F)`` and the conditional integration, on the reference ``r(k)``.
+
+    ``out[OUT.f_star]`` holds ``f*(k)`` and ``st[STATE.pd_prev]`` the reference ``r(k)``:
+    ``∇a(k) = T e(k) = T (r(k) - p(k))`` is added to ``a`` only while ``||f*(k)|| <= F`` (per
+    coordinate for ``axis``); ``∇a`` and ``p(k-1)`` advance to ``k``.
+    """
+    n = p.shape[0]
     scaled_sat(out, OUT.f_star, prm, PARAM.F, axis, out, OUT.f)  # f(k) = F sat(f*(k)/F)
     sq = 0.0
     for j in range(n):
         sq += out[OUT.f_star, j] * out[OUT.f_star, j]
     free = np.sqrt(sq) <= prm[PARAM.F, 0]  # l2: the whole vector integrates, or none of it
     for j in range(n):
-        T = prm[PARAM.T, j]
-        r = _reference(st, out, T, slew, pd, j)
-        da_new = T * (r - p[j])
+        da_new = prm[PARAM.T, j] * (st[STATE.pd_prev, j] - p[j])
         if (abs(out[OUT.f_star, j]) <= prm[PARAM.F, j]) if axis else free:
             st[STATE.a, j] += da_new  # conditional integration: held while saturated
         st[STATE.da, j] = da_new
         st[STATE.p_prev, j] = p[j]
-        st[STATE.pd_prev, j] = r  # the reference, which v_d(k+1) differentiates
 
 
 @njit(cache=True, inline="always")
