@@ -170,14 +170,21 @@ class OTGPID(Servo):
             self._calculate(row, False)
 
     def _generate(self, row: int, target: np.ndarray, out: np.ndarray) -> None:
-        """``len(out)`` ticks of row ``row``'s generator toward ``target``, into ``out``."""
+        """``len(out)`` ticks of row ``row``'s generator toward ``target``, into ``out``.
+
+        A new plan where ``target`` is not the plan's (from the generator's state now), then
+        the plan sampled tick by tick.
+        """
         trajectory = self._objects()["trajectories"][row]
-        T = self.config.T
-        for i in range(out.shape[0]):
-            if not np.array_equal(target, self._plan_target[row]):
-                self._new_plan(row, out[i - 1] if i else self.reference[row], target)
-            self._plan_time[row] += T
-            out[i] = trajectory.at_time(self._plan_time[row])
+        if not np.array_equal(target, self._plan_target[row]):
+            self._new_plan(row, self.reference[row], target)
+        T, t = self.config.T, float(self._plan_time[row])
+        samples = []
+        for _ in range(out.shape[0]):
+            t += T
+            samples.append(trajectory.at_time(t))
+        self._plan_time[row] = t
+        out[:] = samples
 
     def _advance_reference(self, pd: np.ndarray) -> np.ndarray:
         """One tick of every row's generator toward its command ``pd`` ``(m, n)``."""
