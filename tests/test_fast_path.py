@@ -38,7 +38,7 @@ def test_the_fast_path_is_available() -> None:
     assert not gym.make("VBPSMCArm-v0").unwrapped.shield.python_loop
 
 
-@pytest.mark.parametrize("servo", ["pid", "psmc", "vbpsmc"])
+@pytest.mark.parametrize("servo", ["pid", "psmc", "vbpsmc", "otg_pid"])  # otg_pid: planned
 @pytest.mark.parametrize("space", ["task", "joint"])
 @pytest.mark.parametrize("faults", ["none", "hard"])
 def test_fused_and_python_loops_are_bit_identical(servo: str, space: str, faults: str) -> None:
@@ -172,20 +172,23 @@ def test_mujoco_timers_switch_off_without_changing_the_simulation() -> None:
 
 
 @pytest.mark.parametrize("how", ["deepcopy", "pickle"])
-def test_copied_env_steps_its_own_data(how: str) -> None:
+@pytest.mark.parametrize("servo", ["vbpsmc", "otg_pid"])  # otg_pid: mid-plan, planned again
+def test_copied_env_steps_its_own_data(how: str, servo: str) -> None:
     """A copy must not step the original's MjData through stale addresses."""
     import copy
     import pickle
 
-    env = gym.make("VBPSMCArm-v0", record_substeps=True).unwrapped
+    env = gym.make("VBPSMCArm-v0", record_substeps=True, servo=servo).unwrapped
     env.reset(seed=8)
     for _ in range(5):
         env.step(np.array([0.6, -0.4]))
     twin = copy.deepcopy(env) if how == "deepcopy" else pickle.loads(pickle.dumps(env))
     qpos = env.data.qpos.copy()
-    twin_out = [twin.step(np.array([-0.5, 0.9]))[0] for _ in range(15)]
+    # The same command first (otg_pid goes on with its plan), then another (a new plan).
+    actions = [np.array([0.6, -0.4])] * 3 + [np.array([-0.5, 0.9])] * 15
+    twin_out = [twin.step(a)[0] for a in actions]
     assert np.array_equal(env.data.qpos, qpos)  # the original did not move
-    env_out = [env.step(np.array([-0.5, 0.9]))[0] for _ in range(15)]
+    env_out = [env.step(a)[0] for a in actions]
     for a, b in zip(env_out, twin_out, strict=True):
         assert np.array_equal(a, b)
 
