@@ -54,7 +54,7 @@ INFO_KEYS = {
     "reward_action_rate",
 }
 VIOLATION_KEYS = {"speed", "force", "joint_limit", "contact", "invalid_action"}
-SUBSTEP_KEYS = ("time", "ee_pos", "ee_vel", "command", "proxy", "force", "torque")
+SUBSTEP_KEYS = ("time", "ee_pos", "ee_vel", "command", "proxy", "force", "torque", "qvel")
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -590,6 +590,7 @@ def test_record_substeps(servo: str, space: str) -> None:
         # the first substep measures the state the step started from
         np.testing.assert_allclose(sub["ee_pos"][0], obs_prev[0:2], atol=1e-12)
         np.testing.assert_allclose(sub["ee_vel"][0], obs_prev[2:4], atol=1e-12)
+        np.testing.assert_array_equal(sub["qvel"][0], obs_prev[12:14])  # the joints' velocities
         speeds = np.linalg.norm(sub["ee_vel"], axis=1)
         forces = np.linalg.norm(sub["force"], axis=1)
         assert info["ee_speed_max"] == pytest.approx(speeds.max(), rel=1e-12, abs=1e-300)

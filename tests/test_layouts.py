@@ -29,8 +29,9 @@ def test_offsets_lay_fields_end_to_end() -> None:
 def test_record_layout_follows_the_dimensions() -> None:
     slices, width = layouts.record_slices(3, 4)
     assert slices["command"] == slice(4, 7) and slices["torque"] == slice(13, 17)
-    assert slices["contact_force"] == slice(17, 18) and width == 18
-    assert layouts.record_offsets(3, 4) == [0, 2, 4, 7, 10, 13, 17, 18]
+    assert slices["contact_force"] == slice(17, 18) and slices["qvel"] == slice(18, 22)
+    assert width == 22
+    assert layouts.record_offsets(3, 4) == [0, 2, 4, 7, 10, 13, 17, 18, 22]
 
 
 def test_the_registry_and_the_compiled_law_ids_agree() -> None:

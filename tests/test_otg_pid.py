@@ -18,7 +18,7 @@ from test_baselines import sat, sequence, within
 
 import vbpsmc_gym  # noqa: F401
 from vbpsmc_gym.layouts import REF
-from vbpsmc_gym.servos import OTG_GAINS, OTGPID, PAPER_GAINS, SERVOS, make_servo
+from vbpsmc_gym.servos import OTGPID, PAPER_GAINS, SERVOS, make_servo
 
 T = 0.001
 GAINS = {"K": 80000.0, "B": 600.0, "L": 100000.0, "T": T, "F": 80.0, "V": 0.25, "A": 1.25,
@@ -189,14 +189,22 @@ def test_bad_gains_are_refused_naming_them() -> None:
 
 
 def test_the_default_limits_follow_v_and_h() -> None:
-    """A = V/H, J = 10 A/H: the paper's gains, and the arm's V in either space."""
-    assert OTG_GAINS["A"] == PAPER_GAINS["V"] / PAPER_GAINS["H"]
-    assert OTG_GAINS["J"] == pytest.approx(10 * OTG_GAINS["A"] / PAPER_GAINS["H"], rel=1e-15)
+    """A = V/H, J = 10 A/H (H the paper's 0.2 s) for whatever V, unless given."""
+    H = PAPER_GAINS["H"]
+
+    def follows(cfg: object) -> None:
+        np.testing.assert_allclose(np.divide(cfg.A, cfg.V), 1 / H, rtol=1e-15)
+        np.testing.assert_allclose(np.divide(cfg.J, cfg.A), 10 / H, rtol=1e-15)
+
+    assert OTGPID().config.A == PAPER_GAINS["V"] / H  # the paper's V: 2 m/s², 100 m/s³
+    for servo in (OTGPID(V=0.25), OTGPID(V=0.25).replace(V=0.5), OTGPID(V=(0.2, 0.4), norm="axis")):
+        follows(servo.config)
+    given = OTGPID(V=0.25, A=3.0).replace(V=0.5).config
+    assert given.A == 3.0 and given.J == 10 * 2.5 / H  # a given A stays; J still follows V
     for space in ("task", "joint"):
-        env = gym.make("VBPSMCArm-v0", servo="otg_pid", space=space)
-        cfg = env.unwrapped.servo.config
-        np.testing.assert_allclose(np.divide(cfg.A, cfg.V), 1 / PAPER_GAINS["H"], rtol=1e-15)
-        np.testing.assert_allclose(np.divide(cfg.J, cfg.A), 10 / PAPER_GAINS["H"], rtol=1e-15)
+        follows(gym.make("VBPSMCArm-v0", servo="otg_pid", space=space).unwrapped.servo.config)
+        env = gym.make("VBPSMCArm-v0", servo="otg_pid", space=space, servo_params={"V": 0.5})
+        follows(env.unwrapped.servo.config)
 
 
 @pytest.mark.parametrize("space", ["task", "joint"])
@@ -217,3 +225,36 @@ def test_the_arms_reference_is_the_generator_on_the_arms_commands(space: str) ->
             assert np.array_equal(servo.proxy, sub["proxy"][i]), (t, i)
             if space == "task":
                 assert np.array_equal(f, sub["force"][i]), (t, i)
+
+
+def test_a_failed_plan_leaves_no_plan_and_a_step_stopped_half_way_begins_anew() -> None:
+    """Where Ruckig finds no trajectory the servo keeps no plan (a copy behaves the same), and
+    a step whose plan raised leaves nothing begun: after the reset the action is applied."""
+    servo = OTGPID(**GAINS)
+    servo.reset(np.zeros(2))
+    servo.step(np.array([0.1, 0.0]), np.zeros(2))
+    with pytest.raises(ValueError, match="Ruckig found no reference"):
+        servo.step(np.array([1e12, 0.0]), np.zeros(2))  # no trajectory of this length
+    assert np.all(np.isnan(servo._plan_target))
+    twin = copy.deepcopy(servo)
+    for s in (servo, twin):
+        s.reset(np.zeros(2))
+    assert np.array_equal(servo.step(np.ones(2) * 0.1, np.zeros(2)),
+                          twin.step(np.ones(2) * 0.1, np.zeros(2)))  # fmt: skip
+    env = gym.make("VBPSMCArm-v0", servo="otg_pid").unwrapped
+    env.reset(seed=0)
+    env.servo.plan = lambda p_d, out: (_ for _ in ()).throw(KeyboardInterrupt)  # interrupted
+    with pytest.raises(KeyboardInterrupt):
+        env.step(np.array([0.5, 0.5]))
+    del env.servo.plan
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.array([0.5, 0.5]))
+    env.set_servo("vbpsmc")
+    env.reset(seed=0)
+    held = env.shield.command.copy()
+    info = env.step(np.array([0.5, 0.5]))[4]
+    assert not np.allclose(info["command"], held)  # the action was applied: the step began
+    with pytest.raises(TypeError, match="no reference generator"):
+        env.shield.plan()  # and nothing is begun for a law without one
+    after = env.step(np.array([-0.5, 0.5]))[4]
+    assert after["command"][0] < info["command"][0]  # applied too

@@ -21,6 +21,7 @@ _BENCH_COLUMNS = {
                                        "servo_and_bookkeeping_us", "python_us"}),
     "baselines": ({"servo", "space"}, _TIMES | _RATIOS),
     "generator": ({"servo"}, {"plan_per_step_us", "plan_per_tick_us"}),
+    "peers": ({"env_id"}, {"env_step_us", "raw_mj_step_us", "ratio"}),
     "no_timers": ({"servo", "space"}, _TIMES | _RATIOS),
     "no_timers_skip_parked": ({"servo", "space"}, _TIMES | _RATIOS | {"physics_saved"}),
 }  # fmt: skip
@@ -36,8 +37,8 @@ def test_bench_writes_every_table(tmp_path: Path) -> None:
 
     out = tmp_path / "bench.json"
     bench.main(["--steps", "20", "--repeats", "1", "--servos", "vbpsmc", "--spaces", "task",
-                "--substeps", "10", "--num-envs", "2", "--baselines", "otg_pid", "--json",
-                str(out)])  # fmt: skip
+                "--substeps", "10", "--num-envs", "2", "--baselines", "otg_pid",
+                "--peers", "VBPSMCReacher-v0", "--json", str(out)])  # fmt: skip
     rows = json.loads(out.read_text())
 
     def labels(table: str, **values: object) -> tuple:
@@ -51,6 +52,7 @@ def test_bench_writes_every_table(tmp_path: Path) -> None:
                             labels("breakdown", **one), labels("no_timers", **one),
                             labels("baselines", servo="otg_pid", space="task"),
                             labels("generator", servo="otg_pid"),
+                            labels("peers", env_id="VBPSMCReacher-v0"),
                             labels("no_timers_skip_parked", **one)])  # fmt: skip
     for r in rows:
         label_keys, columns = _BENCH_COLUMNS[r["table"]]

@@ -7,6 +7,9 @@ run's observations, rewards, terminations and every ``info`` number (the substep
 included) are hashed; the hashes in ``trajectory_hashes.json`` were recorded before the
 shield-layer redesign, so any refactor that changes a trajectory fails here.
 
+Entries that ``info`` gained after the hashes were recorded (:data:`ADDED`) are left out of
+them: they add numbers, and change none of those recorded.
+
 A change of arithmetic that an issue asks for is the only reason to record them anew:
 ``VBPSMC_WRITE_HASHES=1 pytest tests/test_trajectory_hashes.py`` rewrites the file, and the
 commit says which trajectories changed and why.
@@ -33,6 +36,15 @@ SPACES = ("task", "joint")
 PRESETS = ("none", "hard")
 STEPS = 200  # one whole episode (the registered time limit)
 VECTOR_ARMS, VECTOR_STEPS = 3, 230  # past the first autoreset
+#: ``info["substeps"]`` keys added since the hashes were recorded (with the vector env's masks).
+ADDED = {"qvel", "_qvel"}
+
+
+def _as_recorded(info: dict[str, Any]) -> dict[str, Any]:
+    """``info`` without the entries added since the hashes were recorded (:data:`ADDED`)."""
+    if "substeps" not in info:
+        return info
+    return {**info, "substeps": {k: v for k, v in info["substeps"].items() if k not in ADDED}}
 
 
 def _feed(h: Any, value: Any) -> None:
@@ -84,7 +96,7 @@ def single_hash(servo: str, space: str, preset: str) -> str:
     _feed(h, info)
     for action in _actions(11, (2,), STEPS):
         obs, reward, terminated, truncated, info = env.step(action)
-        for value in (obs, reward, terminated, truncated, info):
+        for value in (obs, reward, terminated, truncated, _as_recorded(info)):
             _feed(h, value)
         if terminated or truncated:
             break
@@ -108,7 +120,8 @@ def vector_hash(servo: str, space: str) -> str:
     _feed(h, obs)
     _feed(h, info)
     for actions in _actions(5, (VECTOR_ARMS, 2), VECTOR_STEPS):
-        for value in envs.step(actions):
+        *out, info = envs.step(actions)
+        for value in (*out, _as_recorded(info)):
             _feed(h, value)
     envs.close()
     return h.hexdigest()

@@ -543,3 +543,26 @@ def test_a_model_the_single_env_steps_in_python_is_refused(sized_model) -> None:
     arm.data = mujoco.MjData(arm.model)
     with pytest.raises(ValueError, match="compiled code only"):
         native.step(native.action_space.sample())
+
+
+def test_a_plan_that_raises_stops_every_arm_planned_in_that_step() -> None:
+    """otg_pid's arms are planned one by one before the batched call: where one raises, the
+    arms planned before it have begun a step that will not run, so every one needs a reset."""
+    venv = gym.make_vec("VBPSMCArm-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                        servo="otg_pid").unwrapped  # fmt: skip
+    venv.reset(seed=0)
+    venv.step(np.zeros((3, 2), np.float32))
+
+    def fails(p_d: np.ndarray, out: np.ndarray) -> None:
+        raise ValueError("Ruckig found no reference (test)")
+
+    venv.envs[1].servo.plan = fails
+    with pytest.raises(ValueError, match="test"):
+        venv.step(np.full((3, 2), 0.5, np.float32))
+    del venv.envs[1].servo.plan
+    with pytest.raises(RuntimeError, match="reset"):
+        venv.step(np.full((3, 2), 0.5, np.float32))
+    venv.reset(seed=0)
+    _, _, _, _, info = venv.step(np.full((3, 2), 0.5, np.float32))
+    commands = info["command"]
+    assert np.all(commands == commands[0]) and not np.allclose(commands[0], info["proxy"][0])

@@ -50,6 +50,15 @@ if ENV_ID not in registry:
         vector_entry_point="vbpsmc_gym.envs.vector:VBPSMCArmVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )
+# Gymnasium's MuJoCo envs behind the servo (vbpsmc_gym.servo_shield.ServoShield), with their
+# own time limits (Reacher-v5: 50 steps, Pusher-v5: 100).
+for _id, _peer, _steps in (("VBPSMCReacher-v0", "Reacher", 50), ("VBPSMCPusher-v0", "Pusher", 100)):
+    if _id not in registry:
+        register(
+            id=_id,
+            entry_point=f"vbpsmc_gym.servo_shield:shielded_{_peer.lower()}",
+            max_episode_steps=_steps,
+        )
 
 
 def set_mujoco_timers(enabled: bool) -> bool:

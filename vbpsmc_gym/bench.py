@@ -15,7 +15,10 @@
 5. the baselines (``pid_sat``, ``slew_pid``, ``cascade``, ``otg_pid``) in task space as in 1.,
    and what ``otg_pid``'s reference generator costs: its Python plan of a step's ticks
    (Ruckig), timed alone on a new command every step;
-6. VB-PSMC again without MuJoCo's profiling timers, and then also with
+6. Gymnasium's Reacher-v5 and Pusher-v5 behind the servo (``VBPSMCReacher-v0``,
+   ``VBPSMCPusher-v0``: :class:`~vbpsmc_gym.wrappers.ServoShield`, VB-PSMC) against raw
+   ``mj_step(nstep=dt/0.001)`` of the same re-timed model, from the state the env reached;
+7. VB-PSMC again without MuJoCo's profiling timers, and then also with
    ``skip_parked_collisions`` (as ``train/ppo.py`` runs it), its raw physics likewise (without
    collision detection, and without the constraint stage, which the env skips while no joint
    is at a limit: the bench's trajectories reach none): what the skipped stages save of the
@@ -282,6 +285,38 @@ def measure_generator(steps: int, repeats: int, nsub: int = 20) -> dict[str, flo
     return {"plan_per_step_us": t / steps * 1e6, "plan_per_tick_us": t / steps / nsub * 1e6}
 
 
+def measure_peer(env_id: str, steps: int, repeats: int) -> dict[str, float]:
+    """A shielded Gymnasium env's ``step`` (the wrapper itself) against its raw physics.
+
+    Raw physics: ``mj_step(nstep=frame_skip)`` of the same re-timed model on a copy of the
+    env's state after its warm-up (a moving arm, not a resting one).
+    """
+    env = gym.make(env_id)
+    shielded = env.env
+    while not hasattr(shielded, "shield"):  # below gym.make's wrappers: the ServoShield
+        shielded = shielded.env
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (50, *env.action_space.shape))
+
+    def run_env(n: int) -> None:
+        for i in range(n):
+            shielded.step(actions[(i // 25) % 50])
+
+    run_env(200)
+    base = env.unwrapped
+    model, data = base.model, mujoco.MjData(base.model)
+    data.qpos[:], data.qvel[:], data.ctrl[:] = base.data.qpos, base.data.qvel, base.data.ctrl
+    nsub = base.frame_skip
+
+    def run_raw(n: int) -> None:
+        for _ in range(n):
+            mujoco.mj_step(model, data, nstep=nsub)
+
+    t_env, t_raw = (t / steps for t in _interleaved([lambda: run_env(steps),
+                                                    lambda: run_raw(steps)], repeats))  # fmt: skip
+    return {"env_step_us": t_env * 1e6, "raw_mj_step_us": t_raw * 1e6, "ratio": t_env / t_raw}
+
+
 def measure_breakdown(servo: str, space: str, steps: int, repeats: int) -> dict[str, float]:
     """The parts of one env step beyond the physics, in seconds per step.
 
@@ -334,6 +369,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--baselines", nargs="*", default=["pid_sat", "slew_pid", "cascade", "otg_pid"],
         choices=list(SERVOS), help="servos of table 5 (task space, the env itself)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--peers", nargs="*", default=["VBPSMCReacher-v0", "VBPSMCPusher-v0"],
+        choices=["VBPSMCReacher-v0", "VBPSMCPusher-v0"], help="shielded Gymnasium envs (6.)",
     )  # fmt: skip
     parser.add_argument("--spaces", nargs="+", default=["task", "joint"], choices=list(SPACES))
     parser.add_argument("--substeps", nargs="+", type=int, default=[10, 20, 50])
@@ -404,6 +443,15 @@ def main(argv: list[str] | None = None) -> None:
         print(
             f"otg_pid's reference generator alone (Ruckig, in Python): "
             f"{r['plan_per_step_us']:.1f}us a step, {r['plan_per_tick_us']:.2f}us a tick"
+        )
+    if args.peers:
+        print(f"\n{'env':18} {'env.step':>9} {'mj_step xN':>10} {'ratio':>6}  (ServoShield, "
+              "VB-PSMC, joint space; N = dt/0.001)")  # fmt: skip
+    for env_id in args.peers:
+        r = measure_peer(env_id, args.steps, args.repeats)
+        rows.append({"table": "peers", "env_id": env_id, **r})
+        print(
+            f"{env_id:18} {r['env_step_us']:7.1f}us {r['raw_mj_step_us']:8.1f}us {r['ratio']:6.2f}"
         )
     print(f"\nWhere env.step goes beyond the physics:\n{'servo':8} {'space':6} {'env.step':>9} "
           f"{'compiled':>9} {'of which servo+bookkeeping':>26} {'Python':>7}")  # fmt: skip

@@ -109,6 +109,7 @@ RECORD_FIELDS: tuple[tuple[str, tuple[int, int, int, int]], ...] = (
     ("force", (0, 1, 0, 0)),
     ("torque", (0, 0, 1, 0)),
     ("contact_force", (1, 0, 0, 0)),
+    ("qvel", (0, 0, 1, 0)),
 )
 #: Index of each record field in the record's offsets array (:func:`record_offsets`).
 RECORD = rows("RecordFields", tuple(name for name, _ in RECORD_FIELDS))
@@ -154,7 +155,9 @@ OBS = namedtuple("Observation", OBS_SLICES)(*(s.start for s in OBS_SLICES.values
 #: order), ``flags`` (the model's ``opt.disableflags``, int32, where the step switches collisions,
 #: ``skip_parked_collisions``; else empty), ``mocap``/``home`` (the obstacle's ``mocap_pos`` and its
 #: parked position), ``limits`` (:data:`LIMIT`), ``ref`` (a reference generator's ticks of the
-#: step, ``(n_sub, len(REF), n)``, planned before them; other laws: unused). Then MuJoCo's
+#: step, ``(n_sub, len(REF), n)``, planned before them; other laws: unused), ``ctrl_sq`` (each
+#: servoed motor's squared control summed over the step's ticks: a task's control cost). Then
+#: MuJoCo's
 #: disable bits and the model's own values of them (``contact_bit``/``contact_own``,
 #: ``constraint_bit``/``constraint_own``, int32), ``cons``: whether the step switches the
 #: constraint stage too, and ``begun``: whether the step's
@@ -165,7 +168,8 @@ LOOP_FIELDS = (
     "cmd", "p", "xpos", "xanchor", "xaxis", "qpos", "qvel", "ctrl", "index", "cfg", "stats", "jac",
     "rec", "rec_cols", "noise", "sensor", "warn", "warn_ids", "goal", "action", "act_in",
     "obs_low", "obs_high", "obs", "proxy", "counts", "flags", "mocap", "home", "limits",
-    "ref", "contact_bit", "contact_own", "cons", "constraint_bit", "constraint_own", "begun",
+    "ref", "ctrl_sq", "contact_bit", "contact_own", "cons", "constraint_bit", "constraint_own",
+    "begun",
 )  # fmt: skip
 #: The loop's arrays, scalars and switches by name, as the compiled kernels receive them.
 Loop = namedtuple("Loop", LOOP_FIELDS)

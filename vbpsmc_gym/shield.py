@@ -207,6 +207,9 @@ class Shield:
         #: The encoder noise of the coming step, per tick and joint (drawn while
         #: ``sensor_noise > 0``).
         self.noise = np.zeros((self.n_substeps, nj))
+        #: The last step's squared control of each servoed motor, summed over its ticks (the
+        #: ``ctrl`` MuJoCo applied, within the control range; a task's control cost).
+        self.ctrl_sq = np.zeros(nj)
         self._p, self._jac = np.zeros(self.n), np.zeros((self.dims, nj))
         self._rec_cols = np.array(record_offsets(self.n, nj, self.dims), dtype=np.int64)
         self._rec = np.zeros((self.n_substeps, int(self._rec_cols[-1])))
@@ -257,6 +260,7 @@ class Shield:
         bound = self._checked_bound(new, arg)
         self.servo, self.force_bound = new, bound
         self.cfg[CFG.force_bound, : self.n] = bound
+        self._ctx[CTX.begun] = 0  # a step begun for the old servo (and not run) is dropped
         if not self._needs_reset:
             new.reset(self.measure(), self._command)
 
@@ -315,6 +319,7 @@ class Shield:
         p0 = self.measure()
         self._command[:] = p0
         self.servo.reset(p0)
+        self._ctx[CTX.begun] = 0  # a step begun and never run (stopped half-way) is dropped
         self._bind_if_stale()
         self._warnings0 = self._warning_count()  # of the data just bound
         self._ctx[CTX.warnings0] = self._warnings0
@@ -370,8 +375,8 @@ class Shield:
             ValueError: Where a servo law's own kernel raised (the shield needs a reset).
         """
         self._bind_if_stale()
-        if self.servo.generates_reference:
-            self.plan()
+        if self.servo.generates_reference and not self._ctx[CTX.begun]:
+            self.plan()  # (unless planned already, by a vector env or the caller)
         if not self.python_loop:
             try:
                 kern.run_row(self._ctx)
@@ -404,13 +409,16 @@ class Shield:
         :meth:`run` calls this; a vector env calls it for each arm before its compiled call.
 
         Raises:
+            TypeError: For a servo without a reference generator (nothing is begun).
             ValueError: Where the generator found no reference (the shield needs a reset).
         """
+        if not self.servo.generates_reference:
+            raise TypeError(f"{type(self.servo).__name__} has no reference generator to plan")
         kern.begin_row(self._ctx)
         self._ctx[CTX.begun] = 1
         try:
             self.servo.plan(self._command, self._ref)
-        except ValueError:
+        except BaseException:  # also an interrupt: the next step must not skip its beginning
             self._stopped()
             raise
 
@@ -643,8 +651,11 @@ class Shield:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         """A pickled or copied shield, bound to its own arrays and MjData at its first step."""
-        # Pickled before sites had an alternative (body=) and the arena warning named the file.
-        self.__dict__.update({"body_point": False, "model_file": None, **state})
+        # Pickled before sites had an alternative (body=) and the arena warning named the file,
+        # and before the loop summed the squared controls.
+        nj = state["index"].shape[1]
+        self.__dict__.update({"body_point": False, "model_file": None, "ctrl_sq": np.zeros(nj),
+                              **state})  # fmt: skip
         self._attach()
 
     def _bind_if_stale(self) -> None:
@@ -685,6 +696,7 @@ class Shield:
             "stats": self.stats, "jac": self._jac, "rec": rec, "rec_cols": self._rec_cols,
             "noise": self.noise, "warn_ids": self._warn_ids, "proxy": self.proxy,
             "counts": self.counts, "limits": self.limits, "ref": self._ref,
+            "ctrl_sq": self.ctrl_sq,
         })  # fmt: skip
         values.update({
             "n_sub": self.n_substeps, "joint_space": self.joint_space,

@@ -7,6 +7,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 from gymnasium.core import ActType, ObsType
 
+from vbpsmc_gym.servo_shield import SafetyMonitor, ServoShield
 from vbpsmc_gym.servos import Servo
 
 
@@ -117,3 +118,12 @@ class SafetyGymnasium2Gymnasium(
         """Step the 6-tuple env and move the cost into ``info["cost"]``."""
         obs, reward, cost, terminated, truncated, info = self.env.step(action)  # type: ignore[misc]
         return obs, reward, terminated, truncated, {**info, "cost": float(cost)}
+
+
+__all__ = [
+    "Gymnasium2SafetyGymnasium",
+    "SafetyGymnasium2Gymnasium",
+    "SafetyMonitor",
+    "ServoShield",
+    "SwapServo",
+]

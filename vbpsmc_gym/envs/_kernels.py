@@ -210,8 +210,10 @@ def tick(lp, i):  # pragma: no cover - compiled
             tau /= gear
         u = power * min(max(tau, cfg[CFG.ctrl_low, k]), cfg[CFG.ctrl_high, k])
         lp.ctrl[index[INDEX.actuator, k]] = u
+        lp.ctrl_sq[k] += u * u
         if row >= 0:
             rec[row, rc[RECORD.torque] + k] = u if gear == 1.0 else u * gear
+            rec[row, rc[RECORD.qvel] + k] = qvel[index[INDEX.dof, k]]
     speed = np.sqrt(vx * vx + vy * vy) if dims == 2 else np.sqrt(vx * vx + vy * vy + vz * vz)
     if speed > stats[STATS.speed_max]:
         stats[STATS.speed_max] = speed
@@ -320,12 +322,13 @@ def begin(lp):  # pragma: no cover - compiled
     """Before the ticks: the collision switch (:func:`switch_collisions`), the action.
 
     Collision detection is switched from where the obstacle is where ``lp.flags`` holds the
-    model's flags (empty: not switched); the statistics are zeroed and the policy's action
-    becomes the held command (:func:`apply_action`).
+    model's flags (empty: not switched); the statistics and the summed squared controls are
+    zeroed and the policy's action becomes the held command (:func:`apply_action`).
     """
     if lp.flags.shape[0]:
         switch_collisions(lp.flags, lp.contact_bit, lp.contact_own, lp.mocap, lp.home)
     lp.stats[:] = 0.0
+    lp.ctrl_sq[:] = 0.0
     if lp.has_task:
         apply_action(lp)
 
@@ -473,6 +476,7 @@ def loop_of(c):  # pragma: no cover - compiled
         home=carray(_f64_ptr(c[CTX.home]), 3),
         limits=carray(_f64_ptr(c[CTX.limits]), (N_LIMIT, nj)),
         ref=carray(_f64_ptr(c[CTX.ref]), (c[CTX.n_sub], N_REF, n)),
+        ctrl_sq=carray(_f64_ptr(c[CTX.ctrl_sq]), nj),
         contact_bit=np.int32(c[CTX.contact_bit]),
         contact_own=np.int32(c[CTX.contact_own]),
         cons=c[CTX.cons] != 0,

@@ -635,10 +635,6 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
             }
         else:
             full = {**PAPER_GAINS, "T": self._timestep, "V": self.speed_limit}
-        # The trajectory generator's limits follow V as OTG_GAINS follow the paper's.
-        v, h = np.asarray(full["V"]), np.asarray(full["H"])
-        for name, value in (("A", v / h), ("J", 10.0 * (v / h) / h)):
-            full[name] = value.item() if value.ndim == 0 else tuple(value.tolist())
         return {k: v for k, v in full.items() if k in cls.Config.param_names()}
 
     @property

@@ -367,8 +367,10 @@ class VBPSMCArmVectorEnv(VectorEnv):
     def _check_uniform(self) -> None:
         s0 = self.envs[0].servo
         for env in self.envs[1:]:
-            if (env.servo.law, env.servo.axis_norm) != (s0.law, s0.axis_norm) or not np.array_equal(
-                env.servo.params, s0.params
+            if (
+                (env.servo.law, env.servo.axis_norm) != (s0.law, s0.axis_norm)
+                or not np.array_equal(env.servo.params, s0.params)
+                or env.servo.config != s0.config  # otg_pid's A and J are not in params
             ):
                 raise ValueError("all arms of the vector env must use the same servo")
 
@@ -456,9 +458,15 @@ class VBPSMCArmVectorEnv(VectorEnv):
         for bind_if_stale in self._bind_checks:
             bind_if_stale()
         if any(map(_GENERATES_REFERENCE, shields)):  # the reference generators run in Python
-            for i in np.flatnonzero(stepping):
-                if shields[i].servo.generates_reference:
-                    shields[i].plan()
+            planning = [shields[i] for i in np.flatnonzero(stepping)
+                        if shields[i].servo.generates_reference]  # fmt: skip
+            try:
+                for shield in planning:
+                    shield.plan()
+            except BaseException:  # the arms planned so far have begun: all need a reset
+                for shield in planning:
+                    shield._stopped()
+                raise
         t0 = np.array([env.data.time for env in envs]) if e0.record_substeps else None
         # Every arm's physics and servo, its rewards and info entries: one compiled call. For the
         # arms reset instead every entry is 0 (and masked out of the info, as in SyncVectorEnv).

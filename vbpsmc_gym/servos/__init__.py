@@ -20,7 +20,6 @@ from typing import Any
 
 from vbpsmc_gym.layouts import EXTERNAL_LAW, LAW
 from vbpsmc_gym.servos.base import (
-    OTG_GAINS,
     PAPER_GAINS,
     OTGPIDConfig,
     PIDConfig,
@@ -29,6 +28,7 @@ from vbpsmc_gym.servos.base import (
     Servo,
     SlewPIDConfig,
     VBPSMCConfig,
+    otg_limits,
 )
 from vbpsmc_gym.servos.cascade import Cascade
 from vbpsmc_gym.servos.kernels import compiled_law, is_law_kernel
@@ -107,7 +107,6 @@ def make_servo(name: str, **params: Any) -> Servo:
 
 __all__ = [
     "OTGPID",
-    "OTG_GAINS",
     "PAPER_GAINS",
     "PID",
     "PSMC",
@@ -126,6 +125,7 @@ __all__ = [
     "check_law",
     "compiled_law",
     "make_servo",
+    "otg_limits",
     "register_servo",
     "sat",
 ]

@@ -91,6 +91,10 @@ class PIDConfig:
         if len(sizes) > 1:
             raise ValueError(f"per-coordinate gains have different lengths {sorted(sizes)}")
 
+    def replace(self, **changes: Any) -> PIDConfig:
+        """A copy with some parameters changed (``dataclasses.replace``, validated anew)."""
+        return dataclasses.replace(self, **changes)
+
     @property
     def n(self) -> int | None:
         """Number of coordinates fixed by per-coordinate gains, or ``None`` if all are scalars."""
@@ -172,13 +176,18 @@ class SlewPIDConfig(PIDSatConfig):
     _bounds: ClassVar[tuple[str, ...]] = ("F", "V")
 
 
-#: The defaults of the trajectory generator's limits (``otg_pid``), not from the paper: the
-#: acceleration ``A = V/H`` with which VB-PSMC's own approach starts to slow down (its proxy
-#: speed ``||e||/H`` below ``V``), and a jerk ``J = 10 A/H`` that builds it up in ``H/10``.
-OTG_GAINS: dict[str, float] = {
-    "A": PAPER_GAINS["V"] / PAPER_GAINS["H"],
-    "J": 10.0 * (PAPER_GAINS["V"] / PAPER_GAINS["H"]) / PAPER_GAINS["H"],
-}
+def otg_limits(V: Gain, H: float = PAPER_GAINS["H"]) -> dict[str, Gain]:
+    """The trajectory generator's default limits (``otg_pid``) for the velocity bound ``V``.
+
+    Not from the paper: the acceleration ``A = V/H`` with which VB-PSMC's own approach starts
+    to slow down (its proxy speed ``||e||/H`` below ``V``), and a jerk ``J = 10 A/H`` that builds
+    it up in ``H/10``; ``H`` the paper's 0.2 s. Per coordinate where ``V`` is.
+    """
+    v = np.asarray(V, dtype=np.float64)
+    a = v / H
+    j = 10.0 * a / H
+    as_gain = (lambda x: float(x)) if v.ndim == 0 else (lambda x: tuple(x.tolist()))
+    return {"A": as_gain(a), "J": as_gain(j)}
 
 
 @dataclass(frozen=True)
@@ -188,14 +197,35 @@ class OTGPIDConfig(SlewPIDConfig):
     ``V`` is the reference's velocity bound here, finite (Ruckig needs every limit).
 
     Attributes:
-        A: Magnitude limit on the reference's acceleration [m/s²] (joint space: rad/s²).
-        J: Magnitude limit on the reference's jerk [m/s³] (joint space: rad/s³).
+        A: Magnitude limit on the reference's acceleration [m/s²] (joint space: rad/s²);
+            ``None`` (default): ``V/H`` (:func:`otg_limits`), following ``V``.
+        J: Magnitude limit on the reference's jerk [m/s³] (joint space: rad/s³); ``None``
+            (default): ``10 V/H²`` (:func:`otg_limits`), following ``V``.
     """
 
-    A: Gain = OTG_GAINS["A"]
-    J: Gain = OTG_GAINS["J"]
+    A: Gain | None = None
+    J: Gain | None = None
 
     _bounds: ClassVar[tuple[str, ...]] = ("F",)
+
+    def __post_init__(self) -> None:
+        derived = [name for name in ("A", "J") if getattr(self, name) is None]
+        if derived:
+            try:
+                limits = otg_limits(self.V)
+            except (TypeError, ValueError):  # a malformed V: its own check below says so
+                limits = {"A": self.V, "J": self.V}
+            for name in derived:
+                object.__setattr__(self, name, limits[name])
+        # Which limits follow V (a copy with another V derives them anew).
+        object.__setattr__(self, "_derived", tuple(derived))
+        super().__post_init__()
+
+    def replace(self, **changes: Any) -> OTGPIDConfig:
+        """A copy with some parameters changed; ``A`` and ``J`` follow a new ``V`` unless given."""
+        for name in self._derived:
+            changes.setdefault(name, None)
+        return dataclasses.replace(self, **changes)
 
 
 # A law without a reference generator: the reference the kernels are passed (and never read),
@@ -265,7 +295,7 @@ class Servo:
                 )
             config = self.Config(**params)
         elif params:
-            config = dataclasses.replace(config, **params)
+            config = config.replace(**params)
         if not isinstance(config, self.Config):
             raise TypeError(f"{type(self).__name__} needs a {self.Config.__name__}")
         self.config = config
@@ -281,7 +311,7 @@ class Servo:
 
     def replace(self, **changes: Any) -> Servo:
         """A new, un-reset servo of the same law with some parameters changed."""
-        return type(self)(dataclasses.replace(self.config, **changes))
+        return type(self)(self.config.replace(**changes))
 
     @property
     def axis_norm(self) -> bool:

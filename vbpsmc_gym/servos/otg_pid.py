@@ -149,9 +149,9 @@ class OTGPID(Servo):
         inp.synchronization = S.Time if synchronized else S.No
         try:
             result = objects["otg"].calculate(inp, objects["trajectories"][row])
-        except ruckig.RuckigError as exc:
+        except (ruckig.RuckigError, ValueError) as exc:  # ValueError: a status it cannot name
             result = exc
-        if isinstance(result, ruckig.RuckigError) or result.value < 0:
+        if isinstance(result, Exception) or result.value < 0:
             raise ValueError(f"Ruckig found no reference ({result})")
 
     def _new_plan(self, row: int, state: np.ndarray, target: np.ndarray) -> None:
@@ -167,7 +167,11 @@ class OTGPID(Servo):
             self._calculate(row, True)
         except ValueError:
             self._plan_synchronized[row] = False
-            self._calculate(row, False)
+            try:
+                self._calculate(row, False)
+            except ValueError:
+                self._plan_target[row] = np.nan  # no plan: the next tick plans anew, a copy too
+                raise
 
     def _generate(self, row: int, target: np.ndarray, out: np.ndarray) -> None:
         """``len(out)`` ticks of row ``row``'s generator toward ``target``, into ``out``.
@@ -200,5 +204,11 @@ class OTGPID(Servo):
         """
         if self.reference.shape[0] != 1:
             raise ValueError("plan() is for a servo of one row (reset with p of shape (n,))")
-        self._generate(0, np.asarray(p_d, dtype=np.float64), out)
+        n = self.reference.shape[2]
+        p_d = np.asarray(p_d, dtype=np.float64)
+        if p_d.shape != (n,) or not np.all(np.isfinite(p_d)):
+            raise ValueError(f"p_d must be {n} finite numbers, got {p_d!r}")
+        if out.ndim != 3 or out.shape[1:] != (len(REF), n) or out.shape[0] < 1:
+            raise ValueError(f"out must have shape (ticks, {len(REF)}, {n}), got {out.shape}")
+        self._generate(0, p_d, out)
         self.reference[0] = out[-1]

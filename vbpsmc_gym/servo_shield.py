@@ -1,0 +1,512 @@
+"""The servo as a wrapper: any Gymnasium MuJoCo env's motors behind a 1 kHz position servo.
+
+:class:`ServoShield` wraps a Gymnasium ``MujocoEnv`` whose actuators are motors on hinge or
+slide joints (Reacher-v5, Pusher-v5). The policy's action becomes a position command for those
+joints; a :class:`~vbpsmc_gym.shield.Shield` runs the servo (VB-PSMC by default) at every
+1 ms tick in its compiled loop; the peer's own observation and reward follow, as its ``step``
+computes them (``_get_obs``, ``_get_rew``).
+
+What changes in the peer's dynamics: its physics is re-timed to the servo's tick, 1 ms, and
+its ``frame_skip`` scaled so that ``dt`` stays the same (Reacher: 10 ms × 2 becomes
+1 ms × 20). The loop steps MuJoCo with ``mj_step1``/``mj_step2``, which integrate with
+semi-implicit Euler whatever the model's integrator (MuJoCo's RK4 needs the whole step): the
+model's integrator is set to Euler, so that every step of the wrapped env, the loop's and
+MuJoCo's own, integrates alike (Reacher's RK4 at 10 ms becomes Euler at 1 ms; Pusher is
+Euler already).
+
+Default gains (``servo_params=None``), from the model at the peer's initial pose: each servoed
+joint's inertia ``I`` is its diagonal entry of the joint-space mass matrix (armature
+included); with a bandwidth ``ω`` = 50 rad/s and a damping ratio ``ζ`` = 2, ``K = I ω²``,
+``B = 2 ζ I ω``, ``L = K ω / 20``; ``F`` is the motor's torque limit (the smaller end of its
+control range times its gear); ``V`` the joint speed ``joint_speed`` (2 rad/s); ``H`` and ``T``
+the paper's 0.2 s and the 1 ms tick; bounds per joint (``norm="axis"``); ``otg_pid``'s ``A``
+and ``J`` follow ``V`` (:func:`~vbpsmc_gym.servos.otg_limits`). Each servo takes the gains it
+has. The paper's gains
+(80,000 N/m ... on a 1-2 kg arm) are the template: the same ratios ``B/K``, ``L/K`` scaled to
+each joint's inertia (the paper's ``K``, ``B``, ``L`` as they stand make Pusher's joints chatter
+in a torque-saturated limit cycle, standing still).
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from collections.abc import Mapping
+from typing import Any, NamedTuple, SupportsFloat
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from vbpsmc_gym.layouts import CFG, STATS
+from vbpsmc_gym.servos import PAPER_GAINS, SERVOS
+from vbpsmc_gym.shield import Shield
+
+#: The servo's tick [s]: the physics timestep of a wrapped env.
+TICK = 0.001
+#: The default gains' bandwidth [rad/s] and damping ratio, and the joint speed bound [rad/s].
+BANDWIDTH, DAMPING, JOINT_SPEED = 50.0, 2.0, 2.0
+#: The part of each joint's range left out at either end of the action map.
+MARGIN = 0.05
+#: Speeds up to this fraction above the limit are not counted (as in ``VBPSMCArm-v0``).
+SPEED_TOLERANCE = 0.01
+# The action map of a joint without limits (Reacher's shoulder): one turn.
+_UNLIMITED = (-math.pi, math.pi)
+
+
+def default_gains(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    dofs: np.ndarray,
+    actuators: np.ndarray,
+    joint_speed: float = JOINT_SPEED,
+) -> dict[str, Any]:
+    """Per-joint gains from the model at ``data``'s state (see the module docstring).
+
+    Args:
+        model: The peer's model.
+        data: Its data at the initial pose (forward-computed).
+        dofs: The servoed joints' dof addresses.
+        actuators: Their motors' ids.
+        joint_speed: The joints' speed bound ``V`` [rad/s or m/s].
+    """
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)
+    inertia = full[dofs, dofs]
+    w, zeta = BANDWIDTH, DAMPING
+    K = inertia * w * w
+    low, high = model.actuator_ctrlrange[actuators].T
+    limited = model.actuator_ctrllimited[actuators].astype(bool)
+    torque = np.where(limited, np.minimum(-low, high), np.inf) * np.abs(
+        model.actuator_gear[actuators, 0]
+    )
+    V, H = np.full(len(dofs), float(joint_speed)), np.full(len(dofs), PAPER_GAINS["H"])
+    gains = {"K": K, "B": 2 * zeta * inertia * w, "L": K * w / 20.0, "F": torque, "V": V, "H": H}
+    out: dict[str, Any] = {k: tuple(float(x) for x in v) for k, v in gains.items()}
+    out.update(T=TICK, norm="axis")
+    return out
+
+
+class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.RecordConstructorArgs):
+    """A Gymnasium MuJoCo env's motors behind a 1 kHz position servo (joint space).
+
+    The action ``Box(-1, 1, (nu,))`` is mapped onto each servoed joint's range less
+    :data:`MARGIN` at either end (one turn, ``±π``, for a joint without limits); a non-finite
+    action is not applied (the last valid command is held and ``info["invalid_action"]`` is
+    True), as in ``VBPSMCArm-v0``. The peer's observation and reward are its own; its control
+    cost, computed from the action in the peer, is computed from the controls the motors
+    applied: ``_get_rew`` receives, per motor, the root mean square of its ``ctrl`` over the
+    step's ticks, so that ``Σ action²`` is the step's mean ``Σ ctrl²`` (what it was when the
+    action was the control held for the step).
+
+    ``info``: the peer's keys, then ``ee_pos`` and ``ee_speed_max`` (the point: ``site`` or
+    ``body``), ``force_max``, ``force_ratio_max``, ``command``, ``proxy``, ``cost``,
+    ``violations``, ``invalid_action`` and ``sim_unstable``, with ``record_substeps`` also
+    ``substeps`` (``time``, ``qvel`` of the servoed joints, ``ee_pos``, ``ee_vel``,
+    ``command``, ``proxy``, ``force``, ``torque``). The servo is ``get_wrapper_attr("servo")``.
+
+    Args:
+        env: A Gymnasium ``MujocoEnv`` (its ``unwrapped``) with a motor on each actuated hinge
+            or slide joint, whose step is ``do_simulation``, ``_get_obs()``, ``_get_rew(action)``.
+        servo: A servo name (:data:`~vbpsmc_gym.servos.SERVOS`) or a ``Servo``.
+        space: ``"joint"`` (each actuated joint servoed on its own); task space is not
+            offered here yet.
+        servo_params: Gains overriding the defaults from the model (module docstring).
+        speed_limit: The point's speed limit [m/s] that ``violations["speed"]`` counts;
+            ``None``: the fastest the joints can move it at ``joint_speed`` from the initial
+            pose (``Σ V_j r_j``, ``r_j`` the point's distance from joint ``j``'s axis), the
+            same for every servo.
+        record_substeps: Whether ``info["substeps"]`` holds every tick.
+        site: The point whose speed is watched: a site; ``body``: or a body's origin; neither:
+            the deepest body moved by the last actuated joint (Reacher's fingertip).
+        joint_speed: ``V`` of the default gains [rad/s, or m/s for a slide].
+
+    Raises:
+        TypeError: For an env that is not a Gymnasium ``MujocoEnv``, or whose step is not
+            ``_get_obs``/``_get_rew(action)``.
+        ValueError: For actuators that are not motors of hinge or slide joints, an unknown
+            site or body, an unknown servo or parameter, a ``dt`` that is not a whole number
+            of ticks, or ``space="task"``.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from vbpsmc_gym.wrappers import ServoShield
+        >>> env = ServoShield(gym.make("Reacher-v5"))
+        >>> obs, info = env.reset(seed=0)
+        >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        >>> env.unwrapped.frame_skip, env.unwrapped.dt, bool(info["force_ratio_max"] <= 1 + 1e-9)
+        (20, 0.02, True)
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        servo: Any = "vbpsmc",
+        space: str = "joint",
+        servo_params: Mapping[str, Any] | None = None,
+        speed_limit: float | None = None,
+        record_substeps: bool = False,
+        site: str | None = None,
+        body: str | None = None,
+        joint_speed: float = JOINT_SPEED,
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, servo=servo, space=space, servo_params=servo_params, speed_limit=speed_limit,
+            record_substeps=record_substeps, site=site, body=body, joint_speed=joint_speed,
+        )  # fmt: skip
+        gym.Wrapper.__init__(self, env)
+        peer = mujoco_env_of(env, "ServoShield")
+        for name, arity in (("_get_obs", 0), ("_get_rew", 1)):
+            method = getattr(peer, name, None)
+            if method is None or len(inspect.signature(method).parameters) != arity:
+                raise TypeError(
+                    f"{type(peer).__name__} has no {name}() of {arity} argument(s): ServoShield "
+                    "needs a step of the form do_simulation, _get_obs(), _get_rew(action)"
+                )
+        if space != "joint":
+            raise ValueError(
+                f"space must be 'joint' (task space is not offered yet), got {space!r}"
+            )
+        if servo_params is not None and not isinstance(servo_params, Mapping):
+            raise TypeError(f"servo_params must be a dict or None, got {servo_params!r}")
+        if isinstance(servo, str) and servo not in SERVOS:
+            raise ValueError(f"unknown servo {servo!r}; valid: {list(SERVOS)}")
+        if not (
+            isinstance(joint_speed, int | float) and math.isfinite(joint_speed) and joint_speed > 0
+        ):
+            raise ValueError(f"joint_speed must be a positive number, got {joint_speed!r}")
+        model, data = peer.model, peer.data
+        robot = peer_robot(model, site, body)
+        joints, ids, actuators = robot.joints, robot.ids, robot.actuators
+        ticks = peer.dt / TICK
+        if abs(ticks - round(ticks)) > 1e-9 * ticks or round(ticks) < 1:
+            raise ValueError(f"dt = {peer.dt} s is not a whole number of {TICK} s ticks")
+        self.peer_timestep, self.peer_frame_skip = float(model.opt.timestep), int(peer.frame_skip)
+        self.peer_integrator = int(model.opt.integrator)
+        model.opt.timestep = TICK
+        model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+        peer.frame_skip = round(ticks)
+        mujoco.mj_forward(model, data)
+        # A name starts from the gains of the model; an instance keeps its own.
+        start = default_gains(model, data, robot.dofs, actuators, joint_speed)
+        if isinstance(servo, str):
+            names = SERVOS[servo].Config.param_names()
+            params = {**{k: v for k, v in start.items() if k in names}, **(servo_params or {})}
+        else:
+            params = servo_params
+        # The force counted against: the servo's F, else (PID) the motors' torque limits.
+        bound = (
+            None
+            if "F" in (params or {}) or hasattr(getattr(servo, "config", None), "F")
+            else start["F"]
+        )
+        self.shield = Shield(
+            model, data, joints=joints, actuators=None, space="joint", servo=servo,
+            servo_params=params, n_substeps=peer.frame_skip, force_bound=bound,
+            record_substeps=bool(record_substeps), dims=3, **robot.point,
+        )  # fmt: skip
+        #: The point's speed limit [m/s] that ``violations["speed"]`` counts.
+        self.speed_limit = checked_speed_limit(speed_limit, model, data, robot, start["V"])
+        self.shield.cfg[CFG.speed_thr, 0] = self.speed_limit * (1.0 + SPEED_TOLERANCE)
+        low, high = self._ranges(model, ids)
+        self._cmd_low, self._cmd_half = low, (high - low) / 2.0
+        self.action_space = spaces.Box(-1.0, 1.0, (len(joints),), np.float32)
+        self._command = np.zeros(len(joints))
+        self._robot = robot
+
+    @staticmethod
+    def _ranges(model: mujoco.MjModel, ids: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """Each joint's range less :data:`MARGIN` at either end (``±π`` where unlimited)."""
+        low, high = np.empty(len(ids)), np.empty(len(ids))
+        for i, j in enumerate(ids):
+            lo, hi = model.jnt_range[j] if model.jnt_limited[j] else _UNLIMITED
+            pad = MARGIN * (hi - lo)
+            low[i], high[i] = lo + pad, hi - pad
+        return low, high
+
+    # --------------------------------------------------------------------------- the API
+    @property
+    def servo(self) -> Any:
+        """The servo (``env.get_wrapper_attr("servo")``)."""
+        return self.shield.servo
+
+    def command_of(self, action: np.ndarray) -> np.ndarray:
+        """The command an action in ``[-1, 1]`` maps onto (joint positions)."""
+        return self._cmd_low + (np.clip(action, -1.0, 1.0) + 1.0) * self._cmd_half
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset the peer, then the servo at the state it set up (holding still there)."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._command[:] = self.shield.restart()
+        return obs, info
+
+    def step(self, action: np.ndarray) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """The command of ``action`` held for ``frame_skip`` ticks, then the peer's terms."""
+        a = np.asarray(action)
+        if a.dtype.kind not in "fiu":
+            raise TypeError(f"action must hold real numbers, got dtype {a.dtype}")
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        invalid = not np.all(np.isfinite(a))
+        if not invalid:
+            self._command[:] = self.command_of(a.astype(np.float64))
+        peer = self.env.unwrapped
+        info = self.shield.step(self._command)
+        info["invalid_action"] = invalid
+        info["violations"]["invalid_action"] = int(invalid)
+        obs = peer._get_obs()
+        ticks = max(int(self.shield.stats[STATS.n_done]), 1)
+        reward, reward_info = peer._get_rew(np.sqrt(self.shield.ctrl_sq / ticks))
+        info["ee_pos"] = point_position(self.shield.data, self._robot)
+        terminated = bool(info["sim_unstable"])  # diverged: the episode cannot go on
+        return obs, reward, terminated, False, {**reward_info, **info}
+
+
+class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
+    """The shield's safety figures on a Gymnasium MuJoCo env without a shield.
+
+    So that "with and without the shield" is measured the same way: after every MuJoCo step of
+    the peer (each of its ``frame_skip`` frames, stepped one at a time, which changes no
+    number), the watched point's speed, the motors' torques (``gear · ctrl`` as MuJoCo applies
+    them, clamped to the control range) and the actuated joints' limits are checked as the
+    shield checks them, and ``info`` gains ``ee_pos``, ``ee_speed_max``, ``force_max``,
+    ``force_ratio_max`` (against ``force_bound``), ``cost`` and ``violations`` (``speed``,
+    ``force``, ``joint_limit``, ``contact`` (0: no sensor), ``invalid_action`` (a non-finite
+    action, which the peer then steps as it would)). The figures are sampled at the peer's own
+    timestep (Reacher-v5: every 10 ms, where the shield samples every 1 ms).
+
+    Args:
+        env: A Gymnasium ``MujocoEnv`` with a motor on each actuated joint.
+        speed_limit: The point's speed limit [m/s]; ``None``: as :class:`ServoShield`'s
+            default (``Σ V_j r_j`` at ``joint_speed``).
+        force_bound: Per motor [N m or N]; ``None``: its torque limit (as the shield's ``F``).
+        site, body, joint_speed: As :class:`ServoShield`'s.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from vbpsmc_gym.wrappers import SafetyMonitor
+        >>> env = SafetyMonitor(gym.make("Reacher-v5"))
+        >>> _ = env.reset(seed=0)
+        >>> info = env.step(env.action_space.sample())[4]
+        >>> sorted(info["violations"])
+        ['contact', 'force', 'invalid_action', 'joint_limit', 'speed']
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        speed_limit: float | None = None,
+        force_bound: Any = None,
+        site: str | None = None,
+        body: str | None = None,
+        joint_speed: float = JOINT_SPEED,
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, speed_limit=speed_limit, force_bound=force_bound, site=site, body=body,
+            joint_speed=joint_speed,
+        )  # fmt: skip
+        gym.Wrapper.__init__(self, env)
+        peer = mujoco_env_of(env, "SafetyMonitor")
+        model, data = peer.model, peer.data
+        self._robot = robot = peer_robot(model, site, body)
+        mujoco.mj_forward(model, data)
+        start = default_gains(model, data, robot.dofs, robot.actuators, joint_speed)
+        self.speed_limit = checked_speed_limit(speed_limit, model, data, robot, start["V"])
+        bound = np.broadcast_to(
+            np.asarray(start["F"] if force_bound is None else force_bound, np.float64),
+            (len(robot.ids),),
+        ).copy()
+        if not np.all(bound > 0):
+            raise ValueError(f"force_bound must be positive, got {force_bound!r}")
+        self.force_bound = bound
+        self._gear = model.actuator_gear[robot.actuators, 0].copy()
+        self._limits = np.array([model.jnt_range[j] if model.jnt_limited[j] else (-np.inf, np.inf)
+                                 for j in robot.ids])  # fmt: skip
+        self._qpos = model.jnt_qposadr[robot.ids]
+        self._jac = np.zeros((3, model.nv))
+        self._stats = _MonitorStats()
+        step_frames = peer._step_mujoco_simulation
+
+        def frame_by_frame(ctrl: Any, n_frames: int) -> None:
+            for _ in range(n_frames):
+                step_frames(ctrl, 1)
+                self._watch(model, data)
+
+        peer._step_mujoco_simulation = frame_by_frame  # the peer's own steps, one at a time
+
+    def _watch(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """One frame's figures, into the step's statistics."""
+        robot, st = self._robot, self._stats
+        if robot.body_point:
+            mujoco.mj_jacBody(model, data, self._jac, None, robot.point_id)
+        else:
+            mujoco.mj_jacSite(model, data, self._jac, None, robot.point_id)
+        speed = float(np.linalg.norm(self._jac @ data.qvel))
+        torque = data.actuator_force[robot.actuators] * self._gear
+        ratio = float(np.max(np.abs(torque) / self.force_bound))
+        q = data.qpos[self._qpos]
+        st.speed_max = max(st.speed_max, speed)
+        st.force_max = max(st.force_max, float(np.linalg.norm(torque)))
+        st.ratio_max = max(st.ratio_max, ratio)
+        st.speed += speed > self.speed_limit * (1.0 + SPEED_TOLERANCE)
+        st.force += ratio > 1.0 + 1e-9
+        st.limit += bool(np.any((q < self._limits[:, 0]) | (q > self._limits[:, 1])))
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """The peer's step, watched frame by frame; its info with the safety figures."""
+        self._stats = _MonitorStats()
+        invalid = not np.all(np.isfinite(np.asarray(action, dtype=np.float64)))
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        st = self._stats
+        violations = {"speed": st.speed, "force": st.force, "joint_limit": st.limit,
+                      "contact": 0, "invalid_action": int(invalid)}  # fmt: skip
+        info = {**info, "ee_pos": point_position(self.env.unwrapped.data, self._robot),
+                "ee_speed_max": st.speed_max, "force_max": st.force_max,
+                "force_ratio_max": st.ratio_max, "violations": violations,
+                "cost": float(any(violations.values()))}  # fmt: skip
+        return obs, reward, terminated, truncated, info
+
+
+class _MonitorStats:
+    """One step's figures in :class:`SafetyMonitor` (the shield's ``STATS``, in Python)."""
+
+    def __init__(self) -> None:
+        self.speed_max = self.force_max = self.ratio_max = 0.0
+        self.speed = self.force = self.limit = 0
+
+
+#: The keywords that go to :class:`ServoShield` (the others go to the peer env).
+SHIELD_KEYWORDS = ("servo", "space", "servo_params", "speed_limit", "record_substeps", "site",
+                   "body", "joint_speed")  # fmt: skip
+
+
+def _shielded(peer: type, kwargs: dict[str, Any]) -> ServoShield:
+    """The peer env made with its keywords, behind a :class:`ServoShield` made with its own."""
+    own = {k: kwargs.pop(k) for k in SHIELD_KEYWORDS if k in kwargs}
+    return ServoShield(peer(**kwargs), **own)
+
+
+def shielded_reacher(**kwargs: Any) -> ServoShield:
+    """``VBPSMCReacher-v0``: Gymnasium's ``Reacher-v5`` behind the servo (joint space).
+
+    Keywords: :class:`ServoShield`'s (:data:`SHIELD_KEYWORDS`), then ``ReacherEnv``'s.
+    """
+    from gymnasium.envs.mujoco.reacher_v5 import ReacherEnv
+
+    return _shielded(ReacherEnv, kwargs)
+
+
+def shielded_pusher(**kwargs: Any) -> ServoShield:
+    """``VBPSMCPusher-v0``: Gymnasium's ``Pusher-v5`` behind the servo (joint space).
+
+    Keywords: :class:`ServoShield`'s (:data:`SHIELD_KEYWORDS`), then ``PusherEnv``'s.
+    """
+    from gymnasium.envs.mujoco.pusher_v5 import PusherEnv
+
+    return _shielded(PusherEnv, kwargs)
+
+
+def mujoco_env_of(env: gym.Env, wrapper: str) -> Any:
+    """``env.unwrapped``, a Gymnasium ``MujocoEnv``; ``TypeError`` naming ``wrapper`` if not."""
+    from gymnasium.envs.mujoco import MujocoEnv
+
+    peer = env.unwrapped
+    if not isinstance(peer, MujocoEnv):
+        raise TypeError(f"{wrapper} wraps a Gymnasium MujocoEnv, got {type(peer).__name__}")
+    return peer
+
+
+class PeerRobot(NamedTuple):
+    """A peer env's actuated joints, their motors and the point whose speed is watched."""
+
+    joints: list[str]  # the actuated joints' names, in actuator order
+    ids: list[int]  # their joint ids
+    dofs: np.ndarray  # their dof addresses
+    actuators: np.ndarray  # their motors' ids
+    point: dict[str, str]  # {"site": name} or {"body": name}
+    point_id: int  # the site's or the body's id
+    body_point: bool  # whether the point is a body's origin (data.xpos) rather than a site
+
+
+def peer_robot(model: mujoco.MjModel, site: str | None, body: str | None) -> PeerRobot:
+    """The actuated joints (one motor each, on a named joint) and the watched point.
+
+    The point: ``site``, or ``body``, or neither: the deepest body that the last actuated
+    joint moves (Reacher's fingertip). The motors themselves are checked by the shield.
+
+    Raises:
+        ValueError: For an actuator that drives no joint, a joint with no name or with two
+            actuators, an unknown site or body.
+    """
+    joints = []
+    for a in range(model.nu):
+        if model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+            raise ValueError(f"actuator {a} does not drive a joint (transmission "
+                             f"{mujoco.mjtTrn(model.actuator_trntype[a]).name})")  # fmt: skip
+        j = int(model.actuator_trnid[a, 0])
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+        if not name:
+            raise ValueError(f"joint {j}, driven by actuator {a}, has no name")
+        joints.append(name)
+    if len(set(joints)) != len(joints):
+        raise ValueError(f"every actuated joint must have one motor, got {joints}")
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in joints]
+    if site is not None and body is not None:
+        raise ValueError(f"give a site= or a body=, not both (got {site!r}, {body!r})")
+    if site is None and body is None:
+        last = model.jnt_bodyid[ids[-1]]
+        chain = [b for b in range(model.nbody) if _descends(model, b, last)]
+        body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, max(chain))
+    kind, name = ("site", site) if site is not None else ("body", body)
+    if not isinstance(name, str):
+        raise ValueError(f"{kind} must be a {kind}'s name (str), got {name!r}")
+    obj = mujoco.mjtObj.mjOBJ_SITE if kind == "site" else mujoco.mjtObj.mjOBJ_BODY
+    point_id = mujoco.mj_name2id(model, obj, name)
+    if point_id < 0:
+        raise ValueError(f"the model has no {kind} {name!r}")
+    return PeerRobot(joints, ids, model.jnt_dofadr[ids], np.arange(model.nu), {kind: name},
+                     point_id, kind == "body")  # fmt: skip
+
+
+def point_position(data: mujoco.MjData, robot: PeerRobot) -> np.ndarray:
+    """The watched point's position [m] (a copy)."""
+    return (data.xpos if robot.body_point else data.site_xpos)[robot.point_id].copy()
+
+
+def checked_speed_limit(
+    speed_limit: Any, model: mujoco.MjModel, data: mujoco.MjData, robot: PeerRobot, V: Any
+) -> float:
+    """``speed_limit``, checked; ``None``: ``Σ V_j r_j`` at the current pose.
+
+    The point's fastest speed with joint speeds ``V`` (the default gains', ``joint_speed``,
+    so that every servo, and an env without one, is counted against the same limit); ``r_j``
+    the point's distance from joint ``j``'s axis (a slide moves it at ``V_j``).
+
+    Raises:
+        ValueError: Unless ``speed_limit`` is a positive number or ``None``.
+    """
+    if speed_limit is None:
+        p = point_position(data, robot)
+        speed_limit = 0.0
+        for v, j in zip(V, robot.ids, strict=True):
+            if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
+                speed_limit += v
+                continue
+            r, axis = p - data.xanchor[j], data.xaxis[j]
+            speed_limit += v * float(np.linalg.norm(r - np.dot(r, axis) * axis))
+    if isinstance(speed_limit, bool) or not (
+        isinstance(speed_limit, int | float) and 0 < speed_limit < math.inf
+    ):
+        raise ValueError(f"speed_limit must be a positive number or None, got {speed_limit!r}")
+    return float(speed_limit)
+
+
+def _descends(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
+    while body > 0:
+        if body == ancestor:
+            return True
+        body = model.body_parentid[body]
+    return body == ancestor
