@@ -21,7 +21,7 @@ _BENCH_COLUMNS = {
                                        "servo_and_bookkeeping_us", "python_us"}),
     "baselines": ({"servo", "space"}, _TIMES | _RATIOS),
     "generator": ({"servo"}, {"plan_per_step_us", "plan_per_tick_us"}),
-    "peers": ({"env_id"}, {"env_step_us", "raw_mj_step_us", "ratio"}),
+    "peers": ({"env_id"}, _TIMES | _RATIOS),
     "no_timers": ({"servo", "space"}, _TIMES | _RATIOS),
     "no_timers_skip_parked": ({"servo", "space"}, _TIMES | _RATIOS | {"physics_saved"}),
 }  # fmt: skip

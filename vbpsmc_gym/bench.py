@@ -43,6 +43,7 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import mujoco
@@ -285,36 +286,49 @@ def measure_generator(steps: int, repeats: int, nsub: int = 20) -> dict[str, flo
     return {"plan_per_step_us": t / steps * 1e6, "plan_per_tick_us": t / steps / nsub * 1e6}
 
 
+def _servo_shield(env_id: str, **kwargs: Any) -> Any:
+    """The ``ServoShield`` of a registered shielded env, below ``gym.make``'s wrappers."""
+    shielded = gym.make(env_id, **kwargs).env
+    while not hasattr(shielded, "shield"):
+        shielded = shielded.env
+    return shielded
+
+
 def measure_peer(env_id: str, steps: int, repeats: int) -> dict[str, float]:
     """A shielded Gymnasium env's ``step`` (the wrapper itself) against its raw physics.
 
-    Raw physics: ``mj_step(nstep=frame_skip)`` of the same re-timed model on a copy of the
-    env's state after its warm-up (a moving arm, not a resting one).
+    Raw physics twice, on the same re-timed model: ``mj_step(nstep=frame_skip)`` from the
+    peer's initial state with zero controls, and the env's own trajectory replayed
+    (``mujoco.rollout`` of the controls it applied, from the same reset state).
     """
-    env = gym.make(env_id)
-    shielded = env.env
-    while not hasattr(shielded, "shield"):  # below gym.make's wrappers: the ServoShield
-        shielded = shielded.env
-    env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-1, 1, (50, *env.action_space.shape))
+    shielded = _servo_shield(env_id)
+    actions = np.random.default_rng(0).uniform(-1, 1, (50, *shielded.action_space.shape))
 
     def run_env(n: int) -> None:
         for i in range(n):
             shielded.step(actions[(i // 25) % 50])
 
+    shielded.reset(seed=0)
     run_env(200)
-    base = env.unwrapped
-    model, data = base.model, mujoco.MjData(base.model)
-    data.qpos[:], data.qvel[:], data.ctrl[:] = base.data.qpos, base.data.qvel, base.data.ctrl
-    nsub = base.frame_skip
+    base = shielded.unwrapped
+    model, nsub = base.model, base.frame_skip
+    recorder = _servo_shield(env_id, record_substeps=True)
+    recorder.reset(seed=0)
+    state = np.zeros(mujoco.mj_stateSize(model, STATE))
+    mujoco.mj_getState(recorder.unwrapped.model, recorder.unwrapped.data, state, STATE)
+    gear = model.actuator_gear[:, 0]
+    controls = [recorder.step(actions[(i // 25) % 50])[4]["substeps"]["torque"] / gear
+                for i in range(steps)]  # fmt: skip
+    data = mujoco.MjData(model)
+    mujoco.mj_setState(model, data, state, STATE)
 
     def run_raw(n: int) -> None:
         for _ in range(n):
             mujoco.mj_step(model, data, nstep=nsub)
 
-    t_env, t_raw = (t / steps for t in _interleaved([lambda: run_env(steps),
-                                                    lambda: run_raw(steps)], repeats))  # fmt: skip
-    return {"env_step_us": t_env * 1e6, "raw_mj_step_us": t_raw * 1e6, "ratio": t_env / t_raw}
+    blocks = [lambda: run_env(steps), lambda: run_raw(steps),
+              replay(model, state[None], np.concatenate(controls)[None])]  # fmt: skip
+    return _row(*(t / steps for t in _interleaved(blocks, repeats)))
 
 
 def measure_breakdown(servo: str, space: str, steps: int, repeats: int) -> dict[str, float]:
@@ -445,14 +459,14 @@ def main(argv: list[str] | None = None) -> None:
             f"{r['plan_per_step_us']:.1f}us a step, {r['plan_per_tick_us']:.2f}us a tick"
         )
     if args.peers:
-        print(f"\n{'env':18} {'env.step':>9} {'mj_step xN':>10} {'ratio':>6}  (ServoShield, "
-              "VB-PSMC, joint space; N = dt/0.001)")  # fmt: skip
+        print(f"\n{'env':18} {'env.step':>9} {'mj_step xN':>10} {'ratio':>6} {'same traj.':>10}"
+              f" {'ratio':>6}  (ServoShield, VB-PSMC, joint space; N = dt/0.001)")  # fmt: skip
     for env_id in args.peers:
         r = measure_peer(env_id, args.steps, args.repeats)
         rows.append({"table": "peers", "env_id": env_id, **r})
-        print(
-            f"{env_id:18} {r['env_step_us']:7.1f}us {r['raw_mj_step_us']:8.1f}us {r['ratio']:6.2f}"
-        )
+        print(f"{env_id:18} {r['env_step_us']:7.1f}us {r['raw_mj_step_us']:8.1f}us "
+              f"{r['ratio']:6.2f} {r['raw_same_trajectory_us']:8.1f}us "
+              f"{r['ratio_same_trajectory']:6.2f}")  # fmt: skip
     print(f"\nWhere env.step goes beyond the physics:\n{'servo':8} {'space':6} {'env.step':>9} "
           f"{'compiled':>9} {'of which servo+bookkeeping':>26} {'Python':>7}")  # fmt: skip
     for space in args.spaces:

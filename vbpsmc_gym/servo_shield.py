@@ -211,6 +211,7 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         self.shield.cfg[CFG.speed_thr, 0] = self.speed_limit * (1.0 + SPEED_TOLERANCE)
         low, high = self._ranges(model, ids)
         self._cmd_low, self._cmd_half = low, (high - low) / 2.0
+        self._map = (low.tolist(), self._cmd_half.tolist())  # for the step's Python arithmetic
         self.action_space = spaces.Box(-1.0, 1.0, (len(joints),), np.float32)
         self._command = np.zeros(len(joints))
         self._robot = robot
@@ -250,16 +251,21 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
             raise TypeError(f"action must hold real numbers, got dtype {a.dtype}")
         if a.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        invalid = not np.all(np.isfinite(a))
+        # A few numbers: Python's arithmetic on a list costs less than numpy's calls on them.
+        values = a.tolist()
+        invalid = not all(map(math.isfinite, values))
         if not invalid:
-            self._command[:] = self.command_of(a.astype(np.float64))
+            clipped = [min(max(v, -1.0), 1.0) for v in values]
+            pairs = zip(clipped, *self._map, strict=True)
+            self._command[:] = [lo + (v + 1.0) * h for v, lo, h in pairs]
         peer = self.env.unwrapped
         info = self.shield.step(self._command)
         info["invalid_action"] = invalid
         info["violations"]["invalid_action"] = int(invalid)
         obs = peer._get_obs()
         ticks = max(int(self.shield.stats[STATS.n_done]), 1)
-        reward, reward_info = peer._get_rew(np.sqrt(self.shield.ctrl_sq / ticks))
+        rms = [math.sqrt(s / ticks) for s in self.shield.ctrl_sq.tolist()]
+        reward, reward_info = peer._get_rew(np.array(rms))
         info["ee_pos"] = point_position(self.shield.data, self._robot)
         terminated = bool(info["sim_unstable"])  # diverged: the episode cannot go on
         return obs, reward, terminated, False, {**reward_info, **info}
