@@ -349,7 +349,7 @@ class Shield:
         cmd = cmd.astype(np.float64)
         if cmd.shape != (self.n,):
             raise ValueError(f"command must have shape ({self.n},), got {cmd.shape}")
-        if not np.all(np.isfinite(cmd)):
+        if not all(map(math.isfinite, cmd.tolist())):  # a few numbers: cheaper than numpy's
             raise ValueError(f"command must be finite, got {cmd!r}")
         self._command[:] = cmd
         if self._sensor_noise > 0.0:
@@ -482,8 +482,8 @@ class Shield:
 
     def _warning_count(self, ids: Sequence[int] = DIVERGENCE_WARNINGS) -> int:
         """How often MuJoCo has raised the warnings ``ids`` (default: the divergence ones)."""
-        number = self._data.warning.number  # the current data's, bound or not yet
-        return sum(int(number[w]) for w in ids)
+        number = self._data.warning.number.tolist()  # the current data's, bound or not yet
+        return sum(number[w] for w in ids)
 
     # ------------------------------------------------------------------ the fault hooks
     # The abnormal events' hooks (vbpsmc_gym.faults), where the compiled step reads them.
