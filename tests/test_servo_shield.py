@@ -255,3 +255,36 @@ def test_safety_monitor_figures_are_the_frames_state() -> None:
         SafetyMonitor(gym.make("CartPole-v1"))
     with pytest.raises(ValueError, match="force_bound"):
         SafetyMonitor(gym.make("Reacher-v5"), force_bound=-1.0)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_the_events_act_on_the_shielded_envs(env_id: str) -> None:
+    """``command_spike``, ``power_loss``, ``sensor_noise`` and ``command_delay`` behind the
+    shield; ``contact`` needs the arm's wall."""
+    from vbpsmc_gym.faults import apply_faults
+
+    events = [("command_spike", {"start": (0.1, 0.1), "duration": 0.2}),
+              ("power_loss", {"start": (0.4, 0.4), "duration": 0.2}),
+              ("sensor_noise", {"std": 1e-4}), ("command_delay", {"steps": 1})]  # fmt: skip
+    runs = []
+    for _ in range(2):
+        env = apply_faults(gym.make(env_id, record_substeps=True), events)
+        env.reset(seed=5)
+        shielded = env.get_wrapper_attr("shield")
+        seen, out = set(), []
+        for _ in range(round(0.8 / env.unwrapped.dt)):
+            obs, reward, _, _, info = env.step(np.zeros(env.action_space.shape, np.float32))
+            seen |= {k for k, v in info["faults"].items() if v}
+            out += [obs, np.float64(reward), info["substeps"]["torque"], info["command"]]
+            if info["faults"]["power_loss"]:
+                assert np.all(info["substeps"]["torque"] == 0.0)  # no torque while it lasts
+            if info["faults"]["command_spike"]:  # at a corner of the joints' box
+                held = env.get_wrapper_attr("held_action")
+                np.testing.assert_allclose(np.abs(held), 1.0, atol=1e-9)
+        assert seen == {"command_spike", "power_loss", "sensor_noise", "command_delay"}
+        assert shielded.power == 1.0  # restored
+        runs.append(out)
+    for a, b in zip(*runs, strict=True):  # the noise comes from the seeded env: the same twice
+        assert np.array_equal(a, b)
+    with pytest.raises(TypeError, match="obstacle"):
+        apply_faults(gym.make(env_id), "hard")

@@ -23,6 +23,11 @@ Presets (:data:`PRESETS`): ``none``, ``easy``, ``medium``, ``hard``; :func:`appl
 wraps an env with a preset or a list of event names. :func:`register_event` adds an event
 of one's own.
 
+The events other than ``contact`` also act on Gymnasium's MuJoCo envs behind a
+:class:`~vbpsmc_gym.wrappers.ServoShield` (``VBPSMCReacher-v0``, ``VBPSMCPusher-v0``): the
+spike goes to the corner of the joints' box farthest from the command held at reset, the
+noise is drawn from the peer's ``np_random``; ``contact`` needs the arm's wall (``TypeError``).
+
 Every wrapper's ``step`` is ``before_step`` (the event's change to the action or to the env's
 fault hooks), the env's step, then ``after_step`` (undo, and whether the event was active).
 The native vector env runs the same two hooks around its batched step
@@ -45,10 +50,23 @@ FaultSpec = tuple[str, dict[str, Any]]
 
 
 def _base(env: gym.Env) -> Any:
-    base = env.unwrapped
-    if not hasattr(base, "set_servo"):
-        raise TypeError(f"fault wrappers need a VBPSMCArm env, got {type(base).__name__}")
-    return base
+    """What the events act on: the arm (``env.unwrapped``), or a ``ServoShield`` in the chain.
+
+    Either has the events' hooks: ``power``, ``sensor_noise``, ``dt``, ``held_action`` and
+    ``spike_from`` (the action a wrong command is farthest from).
+    """
+    link = env
+    while True:
+        if hasattr(link, "set_servo") and hasattr(link, "spike_from"):
+            return link
+        inner = getattr(link, "env", None)
+        if inner is None or inner is link:
+            break
+        link = inner
+    raise TypeError(
+        "fault wrappers need a VBPSMCArm env or a ServoShield (vbpsmc_gym.wrappers), got "
+        f"{type(env.unwrapped).__name__}"
+    )
 
 
 def _mark(info: dict[str, Any], name: str, active: bool) -> dict[str, Any]:
@@ -164,7 +182,8 @@ class CommandSpike(_WindowFault[ObsType, ActType]):
 
     The far point is the corner of the command rectangle (``env.unwrapped.workspace``) farthest
     from the goal, the worst wrong command the action space allows; the policy's own commands
-    resume afterwards.
+    resume afterwards. Behind a ``ServoShield`` (whose peer's goal is not a joint command) it is
+    the corner of the joints' box farthest from the command held at reset.
 
     Args:
         env: A ``VBPSMCArm-v0`` env.
@@ -192,9 +211,9 @@ class CommandSpike(_WindowFault[ObsType, ActType]):
         self._spike = np.zeros(2, np.float32)
 
     def _after_reset(self) -> None:
-        goal_action = np.clip(self.base.action_for(self.base.goal), -1, 1)
-        corners = np.array([[-1, -1], [-1, 1], [1, -1], [1, 1]], np.float32)
-        self._spike = corners[np.argmax(np.linalg.norm(corners - goal_action, axis=1))]
+        # The corner farthest from the action in every coordinate (ties: -1).
+        away = np.asarray(self.base.spike_from())
+        self._spike = np.where(away < 0, 1.0, -1.0).astype(np.float32)
 
     def before_step(self, action: ActType) -> ActType:
         """The spike instead of the policy's action while the event is active."""
@@ -282,6 +301,12 @@ class ContactObstacle(Event[ObsType, ActType]):
         if not 0.1 <= min_distance <= 0.25:
             raise ValueError(f"min_distance must be in [0.1, 0.25] m, got {min_distance!r}")
         self.base = _base(env)
+        if not hasattr(self.base, "place_obstacle"):  # a ServoShield's peer has no wall to place
+            raise TypeError(
+                f"the contact event needs VBPSMCArm-v0's obstacle; {type(env.unwrapped).__name__}"
+                " has none (the events for a ServoShield: command_spike, power_loss, "
+                "sensor_noise, command_delay)"
+            )
         self.fraction, self.min_distance = float(fraction), float(min_distance)
 
     def reset(
@@ -397,7 +422,7 @@ class CommandDelay(Event[ObsType, ActType]):
     ) -> tuple[ObsType, dict[str, Any]]:
         """Reset the env and fill the queue with the hold command."""
         obs, info = self.env.reset(seed=seed, options=options)
-        hold = self.base._action.astype(np.float32)
+        hold = self.base.held_action.astype(np.float32)
         self._queue = collections.deque([hold.copy() for _ in range(self.steps)])
         return obs, _mark(info, self.name, self.steps > 0)
 

@@ -168,10 +168,6 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
             raise ValueError(
                 f"space must be 'joint' (task space is not offered yet), got {space!r}"
             )
-        if servo_params is not None and not isinstance(servo_params, Mapping):
-            raise TypeError(f"servo_params must be a dict or None, got {servo_params!r}")
-        if isinstance(servo, str) and servo not in SERVOS:
-            raise ValueError(f"unknown servo {servo!r}; valid: {list(SERVOS)}")
         if not (
             isinstance(joint_speed, int | float) and math.isfinite(joint_speed) and joint_speed > 0
         ):
@@ -182,32 +178,22 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         ticks = peer.dt / TICK
         if abs(ticks - round(ticks)) > 1e-9 * ticks or round(ticks) < 1:
             raise ValueError(f"dt = {peer.dt} s is not a whole number of {TICK} s ticks")
+        mujoco.mj_forward(model, data)  # the initial pose's mass matrix, for the default gains
+        self._defaults = default_gains(model, data, robot.dofs, actuators, joint_speed)
+        params, bound = self._servo_params(servo, servo_params)  # (before the peer changes)
+        #: The peer's own timestep, frame skip and integrator, before the re-timing.
         self.peer_timestep, self.peer_frame_skip = float(model.opt.timestep), int(peer.frame_skip)
         self.peer_integrator = int(model.opt.integrator)
         model.opt.timestep = TICK
         model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
         peer.frame_skip = round(ticks)
-        mujoco.mj_forward(model, data)
-        # A name starts from the gains of the model; an instance keeps its own.
-        start = default_gains(model, data, robot.dofs, actuators, joint_speed)
-        if isinstance(servo, str):
-            names = SERVOS[servo].Config.param_names()
-            params = {**{k: v for k, v in start.items() if k in names}, **(servo_params or {})}
-        else:
-            params = servo_params
-        # The force counted against: the servo's F, else (PID) the motors' torque limits.
-        bound = (
-            None
-            if "F" in (params or {}) or hasattr(getattr(servo, "config", None), "F")
-            else start["F"]
-        )
         self.shield = Shield(
             model, data, joints=joints, actuators=None, space="joint", servo=servo,
             servo_params=params, n_substeps=peer.frame_skip, force_bound=bound,
             record_substeps=bool(record_substeps), dims=3, **robot.point,
         )  # fmt: skip
         #: The point's speed limit [m/s] that ``violations["speed"]`` counts.
-        self.speed_limit = checked_speed_limit(speed_limit, model, data, robot, start["V"])
+        self.speed_limit = checked_speed_limit(speed_limit, model, data, robot, self._defaults["V"])
         self.shield.cfg[CFG.speed_thr, 0] = self.speed_limit * (1.0 + SPEED_TOLERANCE)
         low, high = self._ranges(model, ids)
         self._cmd_low, self._cmd_half = low, (high - low) / 2.0
@@ -226,6 +212,24 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
             low[i], high[i] = lo + pad, hi - pad
         return low, high
 
+    def _servo_params(self, servo: Any, servo_params: Any) -> tuple[Any, Any]:
+        """The gains of ``servo`` (a name starts from the model's) and the force counted against.
+
+        The force bound: the servo's ``F``, else (PID) the motors' torque limits.
+        """
+        if servo_params is not None and not isinstance(servo_params, Mapping):
+            raise TypeError(f"servo_params must be a dict or None, got {servo_params!r}")
+        if isinstance(servo, str):
+            if servo not in SERVOS:
+                raise ValueError(f"unknown servo {servo!r}; valid: {list(SERVOS)}")
+            names = SERVOS[servo].Config.param_names()
+            start = {k: v for k, v in self._defaults.items() if k in names}
+            params = {**start, **(servo_params or {})}
+        else:
+            params = servo_params
+        has_f = "F" in (params or {}) or hasattr(getattr(servo, "config", None), "F")
+        return params, None if has_f else self._defaults["F"]
+
     # --------------------------------------------------------------------------- the API
     @property
     def servo(self) -> Any:
@@ -236,11 +240,54 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         """The command an action in ``[-1, 1]`` maps onto (joint positions)."""
         return self._cmd_low + (np.clip(action, -1.0, 1.0) + 1.0) * self._cmd_half
 
+    def set_servo(self, servo: Any, servo_params: Mapping[str, Any] | None = None) -> None:
+        """Another servo, from the model's default gains for a name (see ``ServoShield``)."""
+        params, bound = self._servo_params(servo, servo_params)
+        self.shield.set_servo(servo, params, force_bound=bound)
+
+    # The abnormal events' hooks (vbpsmc_gym.faults), as the arm has them.
+    @property
+    def power(self) -> float:
+        """The fraction of the motors' torque delivered (1: all; the ``power_loss`` event)."""
+        return self.shield.power
+
+    @power.setter
+    def power(self, value: float) -> None:
+        self.shield.power = value
+
+    @property
+    def sensor_noise(self) -> float:
+        """The encoders' noise [rad] (``sensor_noise`` event), drawn from the peer's RNG."""
+        return self.shield.sensor_noise
+
+    @sensor_noise.setter
+    def sensor_noise(self, value: float) -> None:
+        self.shield.sensor_noise = value
+
+    @property
+    def dt(self) -> float:
+        """The peer's step [s] (unchanged by the re-timing)."""
+        return self.env.unwrapped.dt
+
+    @property
+    def held_action(self) -> np.ndarray:
+        """The action of the held command (the ``command_delay`` event holds it at reset)."""
+        return (self._command - self._cmd_low) / self._cmd_half - 1.0
+
+    def spike_from(self) -> np.ndarray:
+        """The action a wrong command is farthest from (``command_spike``): the held one."""
+        return np.clip(self.held_action, -1.0, 1.0)
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        """Reset the peer, then the servo at the state it set up (holding still there)."""
+        """Reset the peer, then the servo at the state it set up (holding still there).
+
+        The encoders' noise (``sensor_noise``) is drawn from the peer's ``np_random``, so
+        that the same seed gives the same trajectory.
+        """
         obs, info = self.env.reset(seed=seed, options=options)
+        self.shield.rng = self.env.unwrapped.np_random
         self._command[:] = self.shield.restart()
         return obs, info
 

@@ -684,6 +684,15 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         low, high = self.workspace
         return 2.0 * (command - low) / (high - low) - 1.0
 
+    @property
+    def held_action(self) -> np.ndarray:
+        """The action of the held command (a copy; the events' ``CommandDelay`` holds it)."""
+        return self._action.copy()
+
+    def spike_from(self) -> np.ndarray:
+        """The action a wrong command is farthest from (``CommandSpike``): the goal's."""
+        return np.clip(self.action_for(self.goal), -1, 1)
+
     def _to_action(self, command: np.ndarray) -> np.ndarray:
         return np.clip(self._normalise(command), -1.0, 1.0)
 
