@@ -41,7 +41,7 @@ from gymnasium import spaces
 
 from vbpsmc_gym.layouts import CFG, STATS
 from vbpsmc_gym.servos import PAPER_GAINS, SERVOS
-from vbpsmc_gym.shield import Shield
+from vbpsmc_gym.shield import Shield, of_shield
 
 #: The servo's tick [s]: the physics timestep of a wrapped env.
 TICK = 0.001
@@ -246,23 +246,10 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         self.shield.set_servo(servo, params, force_bound=bound)
 
     # The abnormal events' hooks (vbpsmc_gym.faults), as the arm has them.
-    @property
-    def power(self) -> float:
-        """The fraction of the motors' torque delivered (1: all; the ``power_loss`` event)."""
-        return self.shield.power
-
-    @power.setter
-    def power(self, value: float) -> None:
-        self.shield.power = value
-
-    @property
-    def sensor_noise(self) -> float:
-        """The encoders' noise [rad] (``sensor_noise`` event), drawn from the peer's RNG."""
-        return self.shield.sensor_noise
-
-    @sensor_noise.setter
-    def sensor_noise(self, value: float) -> None:
-        self.shield.sensor_noise = value
+    power = of_shield("power", "Fraction of the motors' torque delivered (0: cut).", True)
+    sensor_noise = of_shield(
+        "sensor_noise", "Encoder noise on the joints [rad], drawn from the peer's RNG.", True
+    )
 
     @property
     def dt(self) -> float:

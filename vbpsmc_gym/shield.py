@@ -719,6 +719,18 @@ class Shield:
         self._bound = (servo.state, servo.out, servo.params, self.record_substeps, data, model)
 
 
+def of_shield(name: str, doc: str, settable: bool = False) -> property:
+    """A task's property ``name`` that is its shield's (``self.shield``), set there too."""
+
+    def get(task: Any) -> Any:
+        return getattr(task.shield, name)
+
+    def put(task: Any, value: Any) -> None:
+        setattr(task.shield, name, value)
+
+    return property(get, put if settable else None, doc=doc)
+
+
 def checked_servo(
     servo: str | Servo,
     servo_params: Mapping[str, Any] | None,
@@ -822,4 +834,11 @@ def check_buffers(
         setattr(owner, attr, array)
 
 
-__all__ = ["DIVERGENCE_WARNINGS", "PythonLoopWarning", "Shield", "TaskColumns", "checked_servo"]
+__all__ = [
+    "DIVERGENCE_WARNINGS",
+    "PythonLoopWarning",
+    "Shield",
+    "TaskColumns",
+    "checked_servo",
+    "of_shield",
+]

@@ -24,7 +24,13 @@ from vbpsmc_gym.envs._pickles import on_a_shield
 from vbpsmc_gym.layouts import CFG, INDEX, N_OBS, OBS_SLICES, PARAM, STATS
 from vbpsmc_gym.robot import HINGE, collisions_without, only_joint_limits, servoed_joints
 from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo
-from vbpsmc_gym.shield import PythonLoopWarning, Shield, check_buffers, checked_servo
+from vbpsmc_gym.shield import (
+    PythonLoopWarning,
+    Shield,
+    check_buffers,
+    checked_servo,
+    of_shield,
+)
 
 SPACES = ("task", "joint")
 RENDER_MODES = ("human", "rgb_array")
@@ -132,18 +138,6 @@ _VECTOR_ONLY = (
 _TASK_STATS = operator.itemgetter(
     STATS.dist, STATS.reward_dist, STATS.reward_rate, STATS.reward, STATS.success
 )
-
-
-def _of_shield(name: str, doc: str, settable: bool = False) -> property:
-    """The env's ``name``: the shield's (:class:`~vbpsmc_gym.shield.Shield`), set there too."""
-
-    def get(env: Any) -> Any:
-        return getattr(env.shield, name)
-
-    def put(env: Any, value: Any) -> None:
-        setattr(env.shield, name, value)
-
-    return property(get, put if settable else None, doc=doc)
 
 
 class _TaskTerm:
@@ -489,16 +483,16 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._attach()
 
     # ------------------------------------------------------------------- the physics side
-    model = _of_shield("model", "The arm's model; another with the same names may be given.", True)
-    data = _of_shield("data", "The arm's data; a copy may be given (a state restored).", True)
-    n_substeps = _of_shield("n_substeps", "Servo ticks per env step (``control_dt`` / timestep).")
-    force_bound = _of_shield("force_bound", "The bound the servo's force is counted against.")
-    python_loop_reason = _of_shield(
+    model = of_shield("model", "The arm's model; another with the same names may be given.", True)
+    data = of_shield("data", "The arm's data; a copy may be given (a state restored).", True)
+    n_substeps = of_shield("n_substeps", "Servo ticks per env step (``control_dt`` / timestep).")
+    force_bound = of_shield("force_bound", "The bound the servo's force is counted against.")
+    python_loop_reason = of_shield(
         "python_loop_reason", "Why the env steps with the Python loop (``None``: it does not)."
     )
     # The abnormal events' hooks (vbpsmc_gym.faults); reset() restores both.
-    power = _of_shield("power", "Fraction of the servo's torque the motors deliver (0: cut).", True)
-    sensor_noise = _of_shield("sensor_noise", "Encoder noise on the joints [rad] (0: none).", True)
+    power = of_shield("power", "Fraction of the servo's torque the motors deliver (0: cut).", True)
+    sensor_noise = of_shield("sensor_noise", "Encoder noise on the joints [rad] (0: none).", True)
 
     @property
     def record_substeps(self) -> bool:
