@@ -210,3 +210,34 @@ def test_evaluate_passes_the_runs_env_kwargs(tmp_path: Path, monkeypatch) -> Non
     (args,) = seen
     assert args.space == "joint" and args.speed_limit == 0.3
     assert args.env_kwargs == {"control_dt": 0.01}
+
+
+@pytest.mark.slow
+def test_ppo_trains_through_the_shield_and_without_it_with_the_same_metrics(
+    tmp_path: Path,
+) -> None:
+    """``train/reacher.py``'s two runs, tiny: VBPSMCReacher-v0 and raw Reacher-v5 (through
+    SafetyMonitor) train, and their final policies are measured by the same metrics."""
+    _run([str(ROOT / "train" / "reacher.py"), "--seeds", "0", "--total-timesteps", "1024",
+          "--episodes", "2", "--out", str(tmp_path / "runs"),
+          "--results", str(tmp_path / "results")], cwd=tmp_path)  # fmt: skip
+    for name in ("VBPSMCReacher-v0__vbpsmc__0", "Reacher-v5__none__0"):
+        run = tmp_path / "runs" / name
+        assert (run / "model.zip").is_file() and (run / "vecnormalize.pkl").is_file()
+        with (run / "metrics.csv").open() as fh:
+            row = next(csv.DictReader(fh))
+        assert set(row) >= {"episode_cost", "time_over_speed_limit", "max_servo_force"}
+    with (tmp_path / "results" / "reacher.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["env"] for r in rows] == ["VBPSMCReacher-v0", "Reacher-v5"]
+    for r in rows:
+        assert 0.0 <= float(r["distance"]) < 0.5 and float(r["success"]) in (0.0, 0.5, 1.0)
+        assert float(r["episode_cost"]) >= 0 and float(r["time_over_speed_limit"]) >= 0
+    assert "| Reacher-v5 |" in (tmp_path / "results" / "reacher.md").read_text()
+
+
+def test_ppo_refuses_a_space_for_the_shielded_envs(capsys) -> None:
+    with pytest.raises(SystemExit):
+        _ppo_module().parse_args(["--env-id", "VBPSMCReacher-v0", "--vec-env", "dummy",
+                                  "--space", "joint"])  # fmt: skip
+    assert "--space must be left out" in capsys.readouterr().err

@@ -11,6 +11,11 @@ over the speed limit, peak force), ``timing.json`` (throughput and the environme
 wall time, training and evaluation envs together, and each apart), ``checkpoints/``,
 TensorBoard logs and the exact arguments (``args.json``).
 Hyperparameters come from ``train/hyperparams/ppo.yml`` (rl-zoo3's format, keyed by env id).
+
+Besides the arm, ``--env-id`` takes Gymnasium's MuJoCo envs behind the servo
+(``VBPSMCReacher-v0``, ``VBPSMCPusher-v0``: ``--servo`` in joint space) and the same envs
+without one (``Reacher-v5``, ``Pusher-v5``, with ``vbpsmc_gym.wrappers.SafetyMonitor`` for the
+same safety metrics; the run is named ``{env}__none__{seed}``).
 """
 
 from __future__ import annotations
@@ -42,6 +47,9 @@ from vbpsmc_gym.sb3 import make_sb3_vec_env
 from vbpsmc_gym.servos import SERVOS
 
 HERE = Path(__file__).resolve().parent
+#: Gymnasium's MuJoCo envs behind the servo (joint space), and the same without it.
+SHIELDED = ("VBPSMCReacher-v0", "VBPSMCPusher-v0")
+UNSHIELDED = ("Reacher-v5", "Pusher-v5")
 
 
 @dataclass
@@ -137,7 +145,19 @@ def parse_args(argv: list[str] | None = None) -> Args:
     check_env_kwargs(parser, args.env_kwargs, ("servo", "space"), "--servo/--space")
     if args.vec_env == "native" and args.env_id != "VBPSMCArm-v0":
         parser.error("--vec-env must be dummy or subproc for an --env-id but VBPSMCArm-v0")
+    if args.env_id in SHIELDED + UNSHIELDED and args.space != "task":
+        parser.error("--space must be left out for these envs (the servo runs in joint space)")
     return args
+
+
+def env_kwargs_of(args: Args) -> dict[str, Any]:
+    """The keywords of every env of the run, training and evaluation."""
+    if args.env_id in UNSHIELDED:
+        return dict(args.env_kwargs)
+    if args.env_id in SHIELDED:
+        return {"servo": args.servo, **args.env_kwargs}
+    return {"servo": args.servo, "space": args.space,
+            "skip_parked_collisions": args.skip_parked_collisions, **args.env_kwargs}  # fmt: skip
 
 
 def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
@@ -243,18 +263,27 @@ def make_venv(env_id: str, kind: str, n: int, seed: int, env_kwargs: dict[str, A
         from stable_baselines3.common.vec_env import SubprocVecEnv
 
         vec_cls = SubprocVecEnv
+    from vbpsmc_gym.wrappers import SafetyMonitor
+
     return make_vec_env(
         env_id,
         n_envs=n,
         seed=seed,
         env_kwargs=env_kwargs,
         vec_env_cls=vec_cls,
-        monitor_kwargs={"info_keywords": ("is_success",)},
+        # Only the arm has a success; an env without the servo is measured by SafetyMonitor.
+        monitor_kwargs={"info_keywords": ("is_success",)} if env_id == "VBPSMCArm-v0" else {},
+        wrapper_class=SafetyMonitor if env_id in UNSHIELDED else None,
     )
 
 
 def run_name(args: Args) -> str:
-    """``{env}__{servo}__{seed}``, with the space appended when it is not the default."""
+    """``{env}__{servo}__{seed}``, with the space appended when it is not the default.
+
+    ``none`` for the servo of an env without one.
+    """
+    if args.env_id in UNSHIELDED:
+        return f"{args.env_id}__none__{args.seed}"
     name = f"{args.env_id}__{args.servo}__{args.seed}"
     return (
         name if args.space == "task" else f"{args.env_id}__{args.servo}-{args.space}__{args.seed}"
@@ -277,12 +306,7 @@ def main(argv: list[str] | None = None) -> Path:
     policy = hp.pop("policy", "MlpPolicy")
 
     n_eval = args.eval_envs or args.eval_episodes
-    env_kwargs = {  # every env's, training and evaluation
-        "servo": args.servo,
-        "space": args.space,
-        "skip_parked_collisions": args.skip_parked_collisions,
-        **args.env_kwargs,
-    }
+    env_kwargs = env_kwargs_of(args)
     run_dir = args.out / run_name(args)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "args.json").write_text(

@@ -2,8 +2,9 @@
 # Reproduce train/results/: 3 servos x 3 seeds of PPO (300k steps each, two runs at a time on
 # 2 cores), final evaluation (100 episodes with the training servo), the train-with x
 # deploy-with matrix (20 episodes per cell and seed, faults none and medium; deployed also
-# through the baselines pid_sat, slew_pid, cascade and otg_pid), and the summary.
-# About 10 minutes on an idle 2-core machine. Usage: bash train/reproduce.sh [RUNS_DIR]
+# through the baselines pid_sat, slew_pid, cascade and otg_pid), the summary, and PPO on
+# Reacher-v5 with and without the servo (train/reacher.py, about 9 minutes more).
+# About 20 minutes on an idle 2-core machine. Usage: bash train/reproduce.sh [RUNS_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -27,3 +28,6 @@ for run in "$RUNS"/VBPSMCArm-v0__*__*; do
     --workers 2 --no-plots --out "$run/eval_matrix" > /dev/null
 done
 $PY train/summarize.py --runs "$RUNS" --out train/results
+# PPO on Reacher-v5 through VB-PSMC (VBPSMCReacher-v0) and without it, 3 seeds each:
+# train/results/reacher.{csv,md}.
+$PY train/reacher.py --seeds 0 1 2 --out "$RUNS" > /dev/null
