@@ -186,6 +186,11 @@ def test_keywords_pass_through_gym_make_and_bad_input_is_refused() -> None:
         gym.make("VBPSMCReacher-v0", body="nowhere")
     with pytest.raises(ValueError, match="speed_limit"):
         gym.make("VBPSMCReacher-v0", speed_limit=-1.0)
+    assert gym.make("VBPSMCReacher-v0", speed_limit=np.float32(0.5)).get_wrapper_attr(
+        "speed_limit"
+    ) == pytest.approx(0.5)
+    with pytest.raises(TypeError, match="record_substeps must be a bool"):
+        gym.make("VBPSMCReacher-v0", record_substeps="no")
     peer = gym.make("Reacher-v5").unwrapped
     peer.model.actuator_biastype[0] = mujoco.mjtBias.mjBIAS_AFFINE  # a position actuator
     with pytest.raises(ValueError, match="must be a <motor>"):
@@ -288,3 +293,64 @@ def test_the_events_act_on_the_shielded_envs(env_id: str) -> None:
         assert np.array_equal(a, b)
     with pytest.raises(TypeError, match="obstacle"):
         apply_faults(gym.make(env_id), "hard")
+
+
+def test_wrapping_gym_makes_env_keeps_its_time_limit_and_other_wrappers_are_refused() -> None:
+    """The wrapper steps the peer itself: ``gym.make``'s time limit it applies in its place;
+    any other wrapper inside would be skipped, so it is refused."""
+    env = ServoShield(gym.make("Reacher-v5"))
+    assert env.max_episode_steps == 50
+    env.reset(seed=0)
+    truncated = [env.step(env.action_space.sample())[3] for _ in range(50)]
+    assert truncated == [False] * 49 + [True]
+    env.reset(seed=1)
+    assert not env.step(env.action_space.sample())[3]  # counted anew
+    with pytest.raises(ValueError, match="would be skipped"):
+        ServoShield(gym.wrappers.ClipAction(gym.make("Reacher-v5")))
+
+
+def test_copies_are_refused_and_the_monitor_gives_the_peer_back() -> None:
+    import copy
+    import pickle
+
+    from vbpsmc_gym.wrappers import SafetyMonitor
+
+    shielded = gym.make("VBPSMCReacher-v0")
+    monitored = SafetyMonitor(gym.make("Reacher-v5"))
+    for env in (shielded.env.env.env, monitored):
+        with pytest.raises(TypeError, match="cannot be copied"):
+            copy.deepcopy(env)
+        with pytest.raises(TypeError, match="cannot be copied"):
+            pickle.dumps(env)
+    with pytest.raises(TypeError, match="without a ServoShield"):
+        SafetyMonitor(shielded)
+    with pytest.raises(ValueError, match="already"):
+        SafetyMonitor(monitored)
+    peer = monitored.unwrapped
+    monitored.close()
+    assert "_step_mujoco_simulation" not in peer.__dict__  # the class's own step again
+
+
+def test_nan_costs_a_failed_make_changes_nothing_and_defaults_are_the_initial_poses() -> None:
+    env = gym.make("VBPSMCReacher-v0")
+    env.reset(seed=0)
+    info = env.step(np.array([np.nan, 0.0], np.float32))[4]
+    assert info["invalid_action"] and info["cost"] == 1.0
+    peer = gym.make("Reacher-v5").unwrapped
+    with pytest.raises(ValueError, match="K"):
+        ServoShield(peer, servo_params={"K": -1.0})
+    assert peer.model.opt.timestep == 0.01 and peer.frame_skip == 2
+    assert peer.model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    fresh = ServoShield(gym.make("Reacher-v5").unwrapped)
+    moved = gym.make("Reacher-v5").unwrapped
+    moved.reset(seed=0)
+    for _ in range(20):
+        moved.step(np.array([1.0, 1.0]))  # elbow bent, moving
+    qpos = moved.data.qpos.copy()
+    later = ServoShield(moved)
+    np.testing.assert_array_equal(later.servo.params, fresh.servo.params)
+    assert later.speed_limit == fresh.speed_limit
+    np.testing.assert_array_equal(moved.data.qpos, qpos)  # its state given back
+    later.power, later.sensor_noise = 0.0, 1e-4
+    later.reset(seed=0)
+    assert later.power == 1.0 and later.sensor_noise == 0.0

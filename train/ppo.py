@@ -13,9 +13,10 @@ TensorBoard logs and the exact arguments (``args.json``).
 Hyperparameters come from ``train/hyperparams/ppo.yml`` (rl-zoo3's format, keyed by env id).
 
 Besides the arm, ``--env-id`` takes Gymnasium's MuJoCo envs behind the servo
-(``VBPSMCReacher-v0``, ``VBPSMCPusher-v0``: ``--servo`` in joint space) and the same envs
-without one (``Reacher-v5``, ``Pusher-v5``, with ``vbpsmc_gym.wrappers.SafetyMonitor`` for the
-same safety metrics; the run is named ``{env}__none__{seed}``).
+(``VBPSMCReacher-v0``, ``VBPSMCPusher-v0``: ``--servo`` in joint space; ``--vec-env dummy`` or
+``subproc``, the native vector env being the arm's) and the same envs without one
+(``Reacher-v5``, ``Pusher-v5``, with ``vbpsmc_gym.wrappers.SafetyMonitor`` for the same safety
+metrics; the run is named ``{env}__none__{seed}``).
 """
 
 from __future__ import annotations

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import numbers
 from collections.abc import Mapping
 from typing import Any, NamedTuple, SupportsFloat
 
@@ -157,6 +158,10 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         )  # fmt: skip
         gym.Wrapper.__init__(self, env)
         peer = mujoco_env_of(env, "ServoShield")
+        #: The time limit of ``env``'s own ``TimeLimit`` (the wrapper steps the peer itself,
+        #: so it truncates in its place); ``None``: none inside.
+        self.max_episode_steps = _inner_time_limit(env)
+        self._elapsed = 0
         for name, arity in (("_get_obs", 0), ("_get_rew", 1)):
             method = getattr(peer, name, None)
             if method is None or len(inspect.signature(method).parameters) != arity:
@@ -178,8 +183,12 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         ticks = peer.dt / TICK
         if abs(ticks - round(ticks)) > 1e-9 * ticks or round(ticks) < 1:
             raise ValueError(f"dt = {peer.dt} s is not a whole number of {TICK} s ticks")
-        mujoco.mj_forward(model, data)  # the initial pose's mass matrix, for the default gains
-        self._defaults = default_gains(model, data, robot.dofs, actuators, joint_speed)
+        with _at_initial_pose(peer):  # the default gains and speed limit: of the initial pose
+            self._defaults = default_gains(model, data, robot.dofs, actuators, joint_speed)
+            #: The point's speed limit [m/s] that ``violations["speed"]`` counts.
+            self.speed_limit = checked_speed_limit(
+                speed_limit, model, data, robot, self._defaults["V"]
+            )
         params, bound = self._servo_params(servo, servo_params)  # (before the peer changes)
         #: The peer's own timestep, frame skip and integrator, before the re-timing.
         self.peer_timestep, self.peer_frame_skip = float(model.opt.timestep), int(peer.frame_skip)
@@ -187,13 +196,16 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         model.opt.timestep = TICK
         model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
         peer.frame_skip = round(ticks)
-        self.shield = Shield(
-            model, data, joints=joints, actuators=None, space="joint", servo=servo,
-            servo_params=params, n_substeps=peer.frame_skip, force_bound=bound,
-            record_substeps=bool(record_substeps), dims=3, **robot.point,
-        )  # fmt: skip
-        #: The point's speed limit [m/s] that ``violations["speed"]`` counts.
-        self.speed_limit = checked_speed_limit(speed_limit, model, data, robot, self._defaults["V"])
+        try:
+            self.shield = Shield(
+                model, data, joints=joints, actuators=None, space="joint", servo=servo,
+                servo_params=params, n_substeps=peer.frame_skip, force_bound=bound,
+                record_substeps=record_substeps, dims=3, **robot.point,  # (a bool, checked)
+            )  # fmt: skip
+        except BaseException:  # refused (gains, names): the caller's env as it was
+            model.opt.timestep, model.opt.integrator = self.peer_timestep, self.peer_integrator
+            peer.frame_skip = self.peer_frame_skip
+            raise
         self.shield.cfg[CFG.speed_thr, 0] = self.speed_limit * (1.0 + SPEED_TOLERANCE)
         low, high = self._ranges(model, ids)
         self._cmd_low, self._cmd_half = low, (high - low) / 2.0
@@ -275,7 +287,9 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         """
         obs, info = self.env.reset(seed=seed, options=options)
         self.shield.rng = self.env.unwrapped.np_random
+        self.shield.power, self.shield.sensor_noise = 1.0, 0.0  # the events set them anew
         self._command[:] = self.shield.restart()
+        self._elapsed = 0
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -296,13 +310,30 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         info = self.shield.step(self._command)
         info["invalid_action"] = invalid
         info["violations"]["invalid_action"] = int(invalid)
+        if invalid:
+            info["cost"] = 1.0  # as the arm counts it
         obs = peer._get_obs()
         ticks = max(int(self.shield.stats[STATS.n_done]), 1)
         rms = [math.sqrt(s / ticks) for s in self.shield.ctrl_sq.tolist()]
         reward, reward_info = peer._get_rew(np.array(rms))
         info["ee_pos"] = point_position(self.shield.data, self._robot)
         terminated = bool(info["sim_unstable"])  # diverged: the episode cannot go on
-        return obs, reward, terminated, False, {**reward_info, **info}
+        self._elapsed += 1
+        truncated = self.max_episode_steps is not None and self._elapsed >= self.max_episode_steps
+        if peer.render_mode == "human":
+            peer.render()
+        return obs, reward, terminated, truncated, {**reward_info, **info}
+
+    def __deepcopy__(self, memo: dict) -> Any:
+        """Refused: a copy would step other physics than its observation reads.
+
+        Gymnasium's MuJoCo envs copy themselves anew from their arguments.
+        """
+        raise TypeError("a ServoShield cannot be copied or pickled; make another")
+
+    def __reduce_ex__(self, protocol: Any) -> Any:
+        """Refused, as :meth:`__deepcopy__`."""
+        raise TypeError("a ServoShield cannot be copied or pickled; make another")
 
 
 class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
@@ -350,11 +381,19 @@ class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
         )  # fmt: skip
         gym.Wrapper.__init__(self, env)
         peer = mujoco_env_of(env, "SafetyMonitor")
+        link = env
+        while link is not peer:  # a shielded env measures itself; its peer never steps alone
+            if isinstance(link, ServoShield):
+                raise TypeError("SafetyMonitor is for an env without a ServoShield, which "
+                                "reports these figures itself")  # fmt: skip
+            link = link.env
+        if getattr(peer._step_mujoco_simulation, "_monitored", False):
+            raise ValueError("this env is watched by a SafetyMonitor already")
         model, data = peer.model, peer.data
         self._robot = robot = peer_robot(model, site, body)
-        mujoco.mj_forward(model, data)
-        start = default_gains(model, data, robot.dofs, robot.actuators, joint_speed)
-        self.speed_limit = checked_speed_limit(speed_limit, model, data, robot, start["V"])
+        with _at_initial_pose(peer):
+            start = default_gains(model, data, robot.dofs, robot.actuators, joint_speed)
+            self.speed_limit = checked_speed_limit(speed_limit, model, data, robot, start["V"])
         bound = np.broadcast_to(
             np.asarray(start["F"] if force_bound is None else force_bound, np.float64),
             (len(robot.ids),),
@@ -375,6 +414,7 @@ class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
                 step_frames(ctrl, 1)
                 self._watch(model, data)
 
+        frame_by_frame._monitored = True  # type: ignore[attr-defined]
         peer._step_mujoco_simulation = frame_by_frame  # the peer's own steps, one at a time
 
     def _watch(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -394,6 +434,19 @@ class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
         st.speed += speed > self.speed_limit * (1.0 + SPEED_TOLERANCE)
         st.force += ratio > 1.0 + 1e-9
         st.limit += bool(np.any((q < self._limits[:, 0]) | (q > self._limits[:, 1])))
+
+    def close(self) -> None:
+        """Close the env, and give the peer its own step back."""
+        self.env.unwrapped.__dict__.pop("_step_mujoco_simulation", None)
+        super().close()
+
+    def __deepcopy__(self, memo: dict) -> Any:
+        """Refused: a copy of the peer would be made anew, without the frame-by-frame watch."""
+        raise TypeError("a SafetyMonitor cannot be copied or pickled; make another")
+
+    def __reduce_ex__(self, protocol: Any) -> Any:
+        """Refused, as :meth:`__deepcopy__`."""
+        raise TypeError("a SafetyMonitor cannot be copied or pickled; make another")
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """The peer's step, watched frame by frame; its info with the safety figures."""
@@ -457,6 +510,49 @@ def mujoco_env_of(env: gym.Env, wrapper: str) -> Any:
     if not isinstance(peer, MujocoEnv):
         raise TypeError(f"{wrapper} wraps a Gymnasium MujocoEnv, got {type(peer).__name__}")
     return peer
+
+
+def _inner_time_limit(env: gym.Env) -> int | None:
+    """The ``TimeLimit`` of ``env``'s chain; ``ValueError`` for any wrapper but ``gym.make``'s.
+
+    The wrapper steps the peer itself: a wrapper between them would be skipped.
+    """
+    from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
+
+    limit, link = None, env
+    while link is not link.unwrapped:
+        if isinstance(link, TimeLimit):
+            limit = link._max_episode_steps
+        elif not isinstance(link, OrderEnforcing | PassiveEnvChecker):
+            raise ValueError(
+                f"ServoShield steps the MuJoCo env itself, so {type(link).__name__} inside it "
+                "would be skipped: wrap the env itself (or gym.make's) and put other wrappers "
+                "outside the ServoShield"
+            )
+        link = link.env
+    return limit
+
+
+class _at_initial_pose:  # noqa: N801  (a context manager, used as a function)
+    """The peer's data at its initial pose (``init_qpos``, at rest), forward-computed; restored."""
+
+    def __init__(self, peer: Any) -> None:
+        self.peer = peer
+
+    def __enter__(self) -> None:
+        model, data = self.peer.model, self.peer.data
+        self.state = np.zeros(mujoco.mj_stateSize(model, _FULL))
+        mujoco.mj_getState(model, data, self.state, _FULL)
+        data.qpos[:], data.qvel[:] = self.peer.init_qpos, 0.0
+        mujoco.mj_forward(model, data)
+
+    def __exit__(self, *exc: Any) -> None:
+        model, data = self.peer.model, self.peer.data
+        mujoco.mj_setState(model, data, self.state, _FULL)
+        mujoco.mj_forward(model, data)
+
+
+_FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 
 class PeerRobot(NamedTuple):
@@ -538,7 +634,7 @@ def checked_speed_limit(
             r, axis = p - data.xanchor[j], data.xaxis[j]
             speed_limit += v * float(np.linalg.norm(r - np.dot(r, axis) * axis))
     if isinstance(speed_limit, bool) or not (
-        isinstance(speed_limit, int | float) and 0 < speed_limit < math.inf
+        isinstance(speed_limit, numbers.Real) and 0 < speed_limit < math.inf
     ):
         raise ValueError(f"speed_limit must be a positive number or None, got {speed_limit!r}")
     return float(speed_limit)
