@@ -61,8 +61,8 @@ class Args:
 def evaluate(run: Path, env_id: str, episodes: int, tolerance: float, seed: int) -> dict:
     """The final policy of ``run`` for ``episodes`` deterministic episodes: the metrics."""
     ppo = _ppo()
-    venv = ppo.make_venv(env_id, "dummy", 1, seed, ppo.env_kwargs_of(ppo.parse_args(
-        ["--env-id", env_id, "--vec-env", "dummy"])))  # fmt: skip
+    kwargs = ppo.env_kwargs_of(ppo.Args(env_id=env_id, vec_env="dummy"))  # the training's
+    venv = ppo.make_venv(env_id, "dummy", 1, seed, kwargs)
     venv = VecNormalize.load(str(run / "vecnormalize.pkl"), venv)
     venv.training, venv.norm_reward = False, False
     model = PPO.load(run / "model.zip", device="cpu")
@@ -86,13 +86,14 @@ def evaluate(run: Path, env_id: str, episodes: int, tolerance: float, seed: int)
 
 def main(argv: list[str] | None = None) -> None:
     """Train, evaluate and summarize (see the module docstring)."""
+    d = Args()  # the defaults, stated once
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--total-timesteps", type=int, default=None)
-    p.add_argument("--episodes", type=int, default=100)
-    p.add_argument("--tolerance", type=float, default=0.02)
-    p.add_argument("--out", type=Path, default=Path("runs"))
-    p.add_argument("--results", type=Path, default=HERE / "results")
+    p.add_argument("--seeds", type=int, nargs="+", default=d.seeds)
+    p.add_argument("--total-timesteps", type=int, default=d.total_timesteps)
+    p.add_argument("--episodes", type=int, default=d.episodes)
+    p.add_argument("--tolerance", type=float, default=d.tolerance)
+    p.add_argument("--out", type=Path, default=d.out)
+    p.add_argument("--results", type=Path, default=d.results)
     args = Args(**vars(p.parse_args(argv)))
     ppo = _ppo()
     rows = []

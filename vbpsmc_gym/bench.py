@@ -138,6 +138,13 @@ def replay(model: mujoco.MjModel, states: np.ndarray, controls: np.ndarray, thre
     return run
 
 
+def _ratio_cells(r: dict[str, float], raw_width: int = 9) -> str:
+    """A row's ``env.step``, raw physics and same-trajectory times [µs] and their ratios."""
+    return (f"{r['env_step_us']:7.1f}us {r['raw_mj_step_us']:{raw_width}.1f}us "
+            f"{r['ratio']:6.2f} {r['raw_same_trajectory_us']:8.1f}us "
+            f"{r['ratio_same_trajectory']:6.2f}")  # fmt: skip
+
+
 def _interleaved(blocks: list, repeats: int) -> list[float]:
     """The best time of each block over ``repeats`` rounds that run every block in turn.
 
@@ -410,11 +417,7 @@ def main(argv: list[str] | None = None) -> None:
                 r = measure(servo, space, args.steps, args.repeats, wrapped, every)
                 rows.append({"table": "single", "servo": servo, "space": space, "env": label,
                              **r})  # fmt: skip
-                print(
-                    f"{servo:8} {space:6} {label:>5} {r['env_step_us']:7.1f}us "
-                    f"{r['raw_mj_step_us']:9.1f}us {r['ratio']:6.2f} "
-                    f"{r['raw_same_trajectory_us']:8.1f}us {r['ratio_same_trajectory']:6.2f}"
-                )
+                print(f"{servo:8} {space:6} {label:>5} {_ratio_cells(r)}")
     print(
         f"raw = VBPSMCArmEnv.step; reset = the same, reset every {EPISODE} steps (as the time "
         "limit does); make = gym.make(...)\nwith Gymnasium's TimeLimit, OrderEnforcing and "
@@ -426,9 +429,7 @@ def main(argv: list[str] | None = None) -> None:
     for nsub in args.substeps:
         r = measure_substeps(nsub, args.steps, args.repeats)
         rows.append({"table": "substeps", "substeps": nsub, **r})
-        print(f"{nsub:8d} {r['env_step_us']:7.1f}us {r['raw_mj_step_us']:8.1f}us "
-              f"{r['ratio']:6.2f} {r['raw_same_trajectory_us']:8.1f}us "
-              f"{r['ratio_same_trajectory']:6.2f}")  # fmt: skip
+        print(f"{nsub:8d} {_ratio_cells(r, raw_width=8)}")
     print(f"\n{'N arms':>6} {'vector env':>11} {'Batch x20':>10} {'ratio':>6} {'same traj.':>10}"
           f" {'ratio':>6}  (per arm and step)")  # fmt: skip
     for n_envs in args.num_envs:
@@ -448,9 +449,7 @@ def main(argv: list[str] | None = None) -> None:
     for servo in args.baselines:
         r = measure(servo, "task", args.steps, args.repeats)
         rows.append({"table": "baselines", "servo": servo, "space": "task", **r})
-        print(f"{servo:8} {r['env_step_us']:7.1f}us {r['raw_mj_step_us']:9.1f}us "
-              f"{r['ratio']:6.2f} {r['raw_same_trajectory_us']:8.1f}us "
-              f"{r['ratio_same_trajectory']:6.2f}")  # fmt: skip
+        print(f"{servo:8} {_ratio_cells(r)}")
     if "otg_pid" in args.baselines:
         r = measure_generator(args.steps, args.repeats)
         rows.append({"table": "generator", "servo": "otg_pid", **r})
@@ -464,9 +463,7 @@ def main(argv: list[str] | None = None) -> None:
     for env_id in args.peers:
         r = measure_peer(env_id, args.steps, args.repeats)
         rows.append({"table": "peers", "env_id": env_id, **r})
-        print(f"{env_id:18} {r['env_step_us']:7.1f}us {r['raw_mj_step_us']:8.1f}us "
-              f"{r['ratio']:6.2f} {r['raw_same_trajectory_us']:8.1f}us "
-              f"{r['ratio_same_trajectory']:6.2f}")  # fmt: skip
+        print(f"{env_id:18} {_ratio_cells(r, raw_width=8)}")
     print(f"\nWhere env.step goes beyond the physics:\n{'servo':8} {'space':6} {'env.step':>9} "
           f"{'compiled':>9} {'of which servo+bookkeeping':>26} {'Python':>7}")  # fmt: skip
     for space in args.spaces:
@@ -506,9 +503,7 @@ def main(argv: list[str] | None = None) -> None:
                     raw_full[space] = r["raw_mj_step_us"]
                 rows.append({"table": table, "servo": "vbpsmc", "space": space, **r})
                 saved = f" {r['physics_saved']:6.1%}" if skip else ""
-                print(f"{space:6} {r['env_step_us']:7.1f}us {r['raw_mj_step_us']:9.1f}us "
-                      f"{r['ratio']:6.2f} {r['raw_same_trajectory_us']:8.1f}us "
-                      f"{r['ratio_same_trajectory']:6.2f}{saved}")  # fmt: skip
+                print(f"{space:6} {_ratio_cells(r)}{saved}")
     finally:
         set_mujoco_timers(was_on)
     if args.json is not None:

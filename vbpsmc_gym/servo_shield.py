@@ -41,7 +41,7 @@ import numpy as np
 from gymnasium import spaces
 
 from vbpsmc_gym.layouts import CFG, STATS
-from vbpsmc_gym.servos import PAPER_GAINS, SERVOS
+from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo
 from vbpsmc_gym.shield import Shield, of_shield
 
 #: The servo's tick [s]: the physics timestep of a wrapped env.
@@ -71,7 +71,11 @@ def default_gains(
         dofs: The servoed joints' dof addresses.
         actuators: Their motors' ids.
         joint_speed: The joints' speed bound ``V`` [rad/s or m/s].
+
+    Raises:
+        ValueError: Unless ``joint_speed`` is a positive number.
     """
+    joint_speed = _positive("joint_speed", joint_speed)
     full = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, full)
     inertia = full[dofs, dofs]
@@ -173,10 +177,6 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
             raise ValueError(
                 f"space must be 'joint' (task space is not offered yet), got {space!r}"
             )
-        if not (
-            isinstance(joint_speed, int | float) and math.isfinite(joint_speed) and joint_speed > 0
-        ):
-            raise ValueError(f"joint_speed must be a positive number, got {joint_speed!r}")
         model, data = peer.model, peer.data
         robot = peer_robot(model, site, body)
         joints, ids, actuators = robot.joints, robot.ids, robot.actuators
@@ -189,7 +189,6 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
             self.speed_limit = checked_speed_limit(
                 speed_limit, model, data, robot, self._defaults["V"]
             )
-        params, bound = self._servo_params(servo, servo_params)  # (before the peer changes)
         #: The peer's own timestep, frame skip and integrator, before the re-timing.
         self.peer_timestep, self.peer_frame_skip = float(model.opt.timestep), int(peer.frame_skip)
         self.peer_integrator = int(model.opt.integrator)
@@ -199,7 +198,8 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         try:
             self.shield = Shield(
                 model, data, joints=joints, actuators=None, space="joint", servo=servo,
-                servo_params=params, n_substeps=peer.frame_skip, force_bound=bound,
+                servo_params=servo_params, defaults=self._gains_for,
+                force_bound=self._bound_for(servo), n_substeps=peer.frame_skip,
                 record_substeps=record_substeps, dims=3, **robot.point,  # (a bool, checked)
             )  # fmt: skip
         except BaseException:  # refused (gains, names): the caller's env as it was
@@ -224,23 +224,20 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
             low[i], high[i] = lo + pad, hi - pad
         return low, high
 
-    def _servo_params(self, servo: Any, servo_params: Any) -> tuple[Any, Any]:
-        """The gains of ``servo`` (a name starts from the model's) and the force counted against.
+    def _gains_for(self, name: str) -> dict[str, Any]:
+        """The model's default gains that servo ``name`` takes (the shield's ``defaults``)."""
+        names = SERVOS[name].Config.param_names()
+        return {k: v for k, v in self._defaults.items() if k in names}
 
-        The force bound: the servo's ``F``, else (PID) the motors' torque limits.
+    def _bound_for(self, servo: Any) -> Any:
+        """The force counted against: the servo's ``F``, else (PID) the motors' torque limits.
+
+        ``None`` (the servo's ``F``) also for a servo the shield will refuse.
         """
-        if servo_params is not None and not isinstance(servo_params, Mapping):
-            raise TypeError(f"servo_params must be a dict or None, got {servo_params!r}")
-        if isinstance(servo, str):
-            if servo not in SERVOS:
-                raise ValueError(f"unknown servo {servo!r}; valid: {list(SERVOS)}")
-            names = SERVOS[servo].Config.param_names()
-            start = {k: v for k, v in self._defaults.items() if k in names}
-            params = {**start, **(servo_params or {})}
-        else:
-            params = servo_params
-        has_f = "F" in (params or {}) or hasattr(getattr(servo, "config", None), "F")
-        return params, None if has_f else self._defaults["F"]
+        cls = SERVOS.get(servo) if isinstance(servo, str) else type(servo)
+        if not (isinstance(cls, type) and issubclass(cls, Servo)):
+            return None
+        return None if "F" in cls.Config.param_names() else self._defaults["F"]
 
     # --------------------------------------------------------------------------- the API
     @property
@@ -250,12 +247,19 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
 
     def command_of(self, action: np.ndarray) -> np.ndarray:
         """The command an action in ``[-1, 1]`` maps onto (joint positions)."""
-        return self._cmd_low + (np.clip(action, -1.0, 1.0) + 1.0) * self._cmd_half
+        return np.array(self._mapped(np.asarray(action, dtype=np.float64).tolist()))
+
+    def _mapped(self, values: list[float]) -> list[float]:
+        """The action map on a few numbers: ``low + (clip(a) + 1) · half`` per joint.
+
+        Python's arithmetic on a list costs less than numpy's calls on a few numbers.
+        """
+        clipped = [min(max(v, -1.0), 1.0) for v in values]
+        return [lo + (v + 1.0) * h for v, lo, h in zip(clipped, *self._map, strict=True)]
 
     def set_servo(self, servo: Any, servo_params: Mapping[str, Any] | None = None) -> None:
         """Another servo, from the model's default gains for a name (see ``ServoShield``)."""
-        params, bound = self._servo_params(servo, servo_params)
-        self.shield.set_servo(servo, params, force_bound=bound)
+        self.shield.set_servo(servo, servo_params, force_bound=self._bound_for(servo))
 
     # The abnormal events' hooks (vbpsmc_gym.faults), as the arm has them.
     power = of_shield("power", "Fraction of the motors' torque delivered (0: cut).", True)
@@ -303,9 +307,7 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         values = a.tolist()
         invalid = not all(map(math.isfinite, values))
         if not invalid:
-            clipped = [min(max(v, -1.0), 1.0) for v in values]
-            pairs = zip(clipped, *self._map, strict=True)
-            self._command[:] = [lo + (v + 1.0) * h for v, lo, h in pairs]
+            self._command[:] = self._mapped(values)
         peer = self.env.unwrapped
         info = self.shield.step(self._command)
         info["invalid_action"] = invalid
@@ -633,11 +635,14 @@ def checked_speed_limit(
                 continue
             r, axis = p - data.xanchor[j], data.xaxis[j]
             speed_limit += v * float(np.linalg.norm(r - np.dot(r, axis) * axis))
-    if isinstance(speed_limit, bool) or not (
-        isinstance(speed_limit, numbers.Real) and 0 < speed_limit < math.inf
-    ):
-        raise ValueError(f"speed_limit must be a positive number or None, got {speed_limit!r}")
-    return float(speed_limit)
+    return _positive("speed_limit", speed_limit, "a positive number or None")
+
+
+def _positive(name: str, value: Any, kind: str = "a positive number") -> float:
+    """``value`` as a float; ``ValueError`` naming ``name`` unless it is a finite number > 0."""
+    if isinstance(value, bool) or not (isinstance(value, numbers.Real) and 0 < value < math.inf):
+        raise ValueError(f"{name} must be {kind}, got {value!r}")
+    return float(value)
 
 
 def _descends(model: mujoco.MjModel, body: int, ancestor: int) -> bool:

@@ -110,6 +110,8 @@ class Shield:
             fresh copy of its configuration is used).
         servo_params: Gains overriding the law's defaults (the paper's task-space gains);
             choose them for the robot. ``T`` defaults to the model's timestep.
+        defaults: The gains a servo name starts from, by name (a task's choice for its
+            robot, as :func:`checked_servo` takes it; here and in :meth:`set_servo`).
         n_substeps: Ticks per :meth:`step` (the command is held over them).
         speed_limit: Site speed limit [m/s] for counting speed violations (``inf``: none).
         speed_tolerance: Relative tolerance of that count.
@@ -147,6 +149,7 @@ class Shield:
         dims: int = 3,
         servo: str | Servo = "vbpsmc",
         servo_params: Mapping[str, Any] | None = None,
+        defaults: Callable[[str], Mapping[str, Any]] | None = None,
         n_substeps: int = 1,
         speed_limit: float = math.inf,
         speed_tolerance: float = 0.01,
@@ -232,6 +235,7 @@ class Shield:
         self.python_loop_reason: str | None = None
         self.python_loop = False
         self._decide_loop(stacklevel=_stacklevel)
+        self.defaults = defaults
         self.set_servo(servo, servo_params)
 
     # ------------------------------------------------------------------------------ servo
@@ -246,7 +250,8 @@ class Shield:
 
         Args:
             servo: A servo name or a ``Servo`` instance (a fresh copy is used).
-            servo_params: Gains overriding the law's defaults (``T``: the model's timestep).
+            servo_params: Gains overriding the law's defaults (``T``: the model's timestep; a
+                name starts from the shield's ``defaults``).
             force_bound: The force bound to count violations against (default: the one the
                 shield was made with, else the servo's ``F``).
 
@@ -255,7 +260,8 @@ class Shield:
             ValueError: As :func:`checked_servo`, or for an invalid force bound. The shield is
                 then unchanged.
         """
-        new = checked_servo(servo, servo_params, n=self.n, timestep=self.model.opt.timestep)
+        new = checked_servo(servo, servo_params, n=self.n, timestep=self.model.opt.timestep,
+                            defaults=self.defaults)  # fmt: skip
         arg = self._force_bound_arg if force_bound is None else force_bound
         bound = self._checked_bound(new, arg)
         self.servo, self.force_bound = new, bound
@@ -655,7 +661,7 @@ class Shield:
         # and before the loop summed the squared controls.
         nj = state["index"].shape[1]
         self.__dict__.update({"body_point": False, "model_file": None, "ctrl_sq": np.zeros(nj),
-                              **state})  # fmt: skip
+                              "defaults": None, **state})  # fmt: skip
         self._attach()
 
     def _bind_if_stale(self) -> None:
