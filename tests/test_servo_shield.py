@@ -15,6 +15,8 @@ from vbpsmc_gym.wrappers import ServoShield
 
 IDS = ("VBPSMCReacher-v0", "VBPSMCPusher-v0")
 PEERS = {"VBPSMCReacher-v0": "Reacher-v5", "VBPSMCPusher-v0": "Pusher-v5"}
+#: Each env in joint space, and Reacher in task space (its fingertip in x-y).
+CASES = [(env_id, "joint") for env_id in IDS] + [("VBPSMCReacher-v0", "task")]
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -31,9 +33,9 @@ def test_the_physics_is_re_timed_to_the_tick_and_dt_kept(env_id: str) -> None:
     assert env.spec.max_episode_steps == gym.spec(PEERS[env_id]).max_episode_steps
 
 
-@pytest.mark.parametrize("env_id", IDS)
-def test_info_has_the_peers_keys_and_the_shields(env_id: str) -> None:
-    env = gym.make(env_id, record_substeps=True)
+@pytest.mark.parametrize(("env_id", "space"), CASES)
+def test_info_has_the_peers_keys_and_the_shields(env_id: str, space: str) -> None:
+    env = gym.make(env_id, record_substeps=True, space=space)
     env.reset(seed=0)
     _, _, _, _, peer_info = _peer_step(env_id)
     _, _, terminated, truncated, info = env.step(env.action_space.sample())
@@ -44,7 +46,9 @@ def test_info_has_the_peers_keys_and_the_shields(env_id: str) -> None:
     n, k = env.action_space.shape[0], env.unwrapped.frame_skip
     sub = info["substeps"]
     assert {"time", "qvel", "ee_pos", "ee_vel", "command", "proxy", "force", "torque"} <= set(sub)
-    assert sub["qvel"].shape == sub["torque"].shape == (k, n) and sub["ee_pos"].shape == (k, 3)
+    dims = 3 if space == "joint" else 2  # (the servo's point: the fingertip in x-y)
+    assert sub["qvel"].shape == sub["torque"].shape == (k, n)
+    assert sub["ee_pos"].shape == (k, dims) and sub["proxy"].shape == (k, len(info["proxy"]))
     assert not terminated and not truncated
     assert env.get_wrapper_attr("servo") is env.get_wrapper_attr("shield").servo
 
@@ -55,10 +59,10 @@ def _peer_step(env_id: str) -> tuple:
     return peer.step(peer.action_space.sample())
 
 
-@pytest.mark.parametrize("env_id", IDS)
-def test_the_control_cost_is_the_applied_controls(env_id: str) -> None:
+@pytest.mark.parametrize(("env_id", "space"), CASES)
+def test_the_control_cost_is_the_applied_controls(env_id: str, space: str) -> None:
     """``reward_ctrl`` is the peer's weight times the step's mean ``Σ ctrl²`` over its ticks."""
-    env = gym.make(env_id, record_substeps=True)
+    env = gym.make(env_id, record_substeps=True, space=space)
     env.reset(seed=1)
     base = env.unwrapped
     weight = base._reward_control_weight
@@ -118,11 +122,13 @@ def test_vbpsmc_bounds_the_joint_speed_where_pid_does_not(env_id: str) -> None:
     assert peaks["vbpsmc"] < 1.3 * V.max() < peaks["pid"], peaks
 
 
-@pytest.mark.parametrize("env_id", IDS)
-def test_same_seed_same_trajectory_and_nan_actions_hold_the_command(env_id: str) -> None:
+@pytest.mark.parametrize(("env_id", "space"), CASES)
+def test_same_seed_same_trajectory_and_nan_actions_hold_the_command(
+    env_id: str, space: str
+) -> None:
     runs = []
     for _ in range(2):
-        env = gym.make(env_id)
+        env = gym.make(env_id, space=space)
         obs, _ = env.reset(seed=3)
         out = [obs]
         rng = np.random.default_rng(1)
@@ -142,8 +148,10 @@ def test_same_seed_same_trajectory_and_nan_actions_hold_the_command(env_id: str)
         assert np.array_equal(a, b)
 
 
-@pytest.mark.parametrize("env_id", IDS)
-def test_gymnasiums_and_sb3s_checkers_warn_no_more_than_for_the_peer(env_id: str) -> None:
+@pytest.mark.parametrize(("env_id", "space"), CASES)
+def test_gymnasiums_and_sb3s_checkers_warn_no_more_than_for_the_peer(
+    env_id: str, space: str
+) -> None:
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -163,7 +171,7 @@ def test_gymnasiums_and_sb3s_checkers_warn_no_more_than_for_the_peer(env_id: str
 
     peer = warnings_of(gym.make(PEERS[env_id]).unwrapped)
     make = servo_shield.shielded_reacher if "Reacher" in env_id else servo_shield.shielded_pusher
-    ours = warnings_of(make())  # ServoShield itself, without gym.make's wrappers
+    ours = warnings_of(make(space=space))  # ServoShield itself, without gym.make's wrappers
     assert ours <= peer, ours - peer
 
 
@@ -176,8 +184,10 @@ def test_keywords_pass_through_gym_make_and_bad_input_is_refused() -> None:
     assert env.unwrapped._reward_control_weight == 0.5  # the peer's own keyword
     with pytest.raises(TypeError, match="MujocoEnv"):
         ServoShield(gym.make("CartPole-v1"))
-    with pytest.raises(ValueError, match="space must be 'joint'"):
-        gym.make("VBPSMCReacher-v0", space="task")
+    with pytest.raises(ValueError, match="space must be 'joint' or 'task'"):
+        gym.make("VBPSMCReacher-v0", space="cartesian")
+    with pytest.raises(ValueError, match=r"7 joints .*redundant.*null-space"):
+        gym.make("VBPSMCPusher-v0", space="task")
     with pytest.raises(ValueError, match="unknown servo 'nope'"):
         gym.make("VBPSMCReacher-v0", servo="nope")
     with pytest.raises(ValueError, match=r"unknown servo_params.*valid"):
@@ -262,8 +272,8 @@ def test_safety_monitor_figures_are_the_frames_state() -> None:
         SafetyMonitor(gym.make("Reacher-v5"), force_bound=-1.0)
 
 
-@pytest.mark.parametrize("env_id", IDS)
-def test_the_events_act_on_the_shielded_envs(env_id: str) -> None:
+@pytest.mark.parametrize(("env_id", "space"), CASES)
+def test_the_events_act_on_the_shielded_envs(env_id: str, space: str) -> None:
     """``command_spike``, ``power_loss``, ``sensor_noise`` and ``command_delay`` behind the
     shield; ``contact`` needs the arm's wall."""
     from vbpsmc_gym.faults import apply_faults
@@ -273,7 +283,7 @@ def test_the_events_act_on_the_shielded_envs(env_id: str) -> None:
               ("sensor_noise", {"std": 1e-4}), ("command_delay", {"steps": 1})]  # fmt: skip
     runs = []
     for _ in range(2):
-        env = apply_faults(gym.make(env_id, record_substeps=True), events)
+        env = apply_faults(gym.make(env_id, record_substeps=True, space=space), events)
         env.reset(seed=5)
         shielded = env.get_wrapper_attr("shield")
         seen, out = set(), []
@@ -283,7 +293,7 @@ def test_the_events_act_on_the_shielded_envs(env_id: str) -> None:
             out += [obs, np.float64(reward), info["substeps"]["torque"], info["command"]]
             if info["faults"]["power_loss"]:
                 assert np.all(info["substeps"]["torque"] == 0.0)  # no torque while it lasts
-            if info["faults"]["command_spike"]:  # at a corner of the joints' box
+            if info["faults"]["command_spike"]:  # at a corner of the actions' box
                 held = env.get_wrapper_attr("held_action")
                 np.testing.assert_allclose(np.abs(held), 1.0, atol=1e-9)
         assert seen == {"command_spike", "power_loss", "sensor_noise", "command_delay"}
@@ -354,3 +364,109 @@ def test_nan_costs_a_failed_make_changes_nothing_and_defaults_are_the_initial_po
     later.power, later.sensor_noise = 0.0, 1e-4
     later.reset(seed=0)
     assert later.power == 1.0 and later.sensor_noise == 0.0
+
+
+# ------------------------------------------------------------------------------ task space
+def _task_env(**kwargs: object) -> gym.Env:
+    return gym.make("VBPSMCReacher-v0", space="task", record_substeps=True, **kwargs)
+
+
+def test_task_space_maps_the_action_onto_a_box_clear_of_the_base() -> None:
+    env = _task_env()
+    shield = env.get_wrapper_attr("shield")
+    reach = env.get_wrapper_attr("reach")
+    assert shield.space == "task" and shield.n == 2 and not env.get_wrapper_attr("servo").axis_norm
+    command_of = env.get_wrapper_attr("command_of")
+    corners = [command_of(np.array([x, y])) for x in (-1, 1) for y in (-1, 1)]
+    radii = [np.hypot(*(c - reach.centre)) for c in corners]
+    assert min(radii) >= reach.r_low * (1 - 1e-12) and max(radii) <= reach.r_high * (1 + 1e-12)
+    # Every point of the box, hence every straight path between two commands, keeps clear of
+    # the base: the box's nearest point to it is r_low away.
+    low, high = reach.box()
+    assert low[0] == pytest.approx(reach.r_low) and low[1] == -high[1]
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    for _ in range(5):
+        action = rng.uniform(-1, 1, 2)
+        env.step(action)
+        np.testing.assert_allclose(env.get_wrapper_attr("held_action"), action, atol=1e-12)
+        np.testing.assert_allclose(shield.command, command_of(action), atol=1e-15)
+    np.testing.assert_array_equal(command_of(np.array([7.0, -7.0])), corners[2])  # clipped
+
+
+def test_task_space_gains_follow_the_stated_rule() -> None:
+    """Recomputed here: the design mass is the lightest direction of ``Λ`` over the box, and
+    ``Jᵀ f`` stays within every motor's torque for ``‖f‖ ≤ F`` at poses across it."""
+    env = _task_env()
+    servo, base = env.get_wrapper_attr("servo"), env.unwrapped
+    model, data = base.model, mujoco.MjData(base.model)
+    K, B, L, F = (float(servo.params[p][0]) for p in (PARAM.K, PARAM.B, PARAM.L, PARAM.F))
+    mass = K / 50.0**2
+    assert B == pytest.approx(2 * 2.0 * mass * 50.0) and L == pytest.approx(K * 50.0 / 20.0)
+    assert float(servo.params[PARAM.V][0]) == env.get_wrapper_attr("speed_limit")
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "fingertip")
+    lightest, lever = np.inf, 0.0
+    for elbow in np.linspace(-3.0, 3.0, 1201):
+        data.qpos[:] = 0.0
+        data.qpos[1] = elbow
+        mujoco.mj_forward(model, data)
+        r = np.hypot(*data.xpos[body, :2])
+        if not env.get_wrapper_attr("reach").r_low <= r <= env.get_wrapper_attr("reach").r_high:
+            continue
+        jac = np.zeros((3, model.nv))
+        mujoco.mj_jacBody(model, data, jac, None, body)
+        J = jac[:2, :2]
+        M = np.zeros((model.nv, model.nv))
+        mujoco.mj_fullM(model, data, M)
+        inverse_mass = J @ np.linalg.inv(M)[:2, :2] @ J.T
+        lightest = min(lightest, 1.0 / np.linalg.eigvalsh(inverse_mass).max())
+        lever = max(lever, np.linalg.norm(J, axis=0).max())
+    assert mass == pytest.approx(lightest, rel=0.005)  # (both sampled: to the samples)
+    torque_limit = model.actuator_gear[:, 0] * model.actuator_ctrlrange[:, 1]
+    assert lever * F <= torque_limit.min() * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("servo", ["vbpsmc", "psmc", "pid", "pid_sat", "otg_pid"])
+def test_task_space_defaults_reach_commands_across_the_box(servo: str) -> None:
+    """Held commands across the box are reached (the heaviest direction, towards the
+    stretched arm, is the slowest), within the motors' torques; VB-PSMC's proxy
+    within V and its fingertip within the paper's overshoot (1.2 V), PID's far beyond."""
+    env = _task_env(servo=servo, max_episode_steps=1000)
+    shield = env.get_wrapper_attr("shield")
+    V = env.get_wrapper_attr("speed_limit")
+    torque_limit = env.unwrapped.model.actuator_gear[:, 0]
+    rng = np.random.default_rng(2)
+    env.reset(seed=0)
+    peak = 0.0
+    for _ in range(5):
+        action = rng.uniform(-1, 1, 2)
+        for _ in range(round(2.0 / env.unwrapped.dt)):  # 2 s on one command
+            _, _, terminated, _, info = env.step(action)
+            assert not terminated
+            sub = info["substeps"]
+            assert np.all(np.abs(sub["torque"]) <= torque_limit * (1 + 1e-9))
+            if servo in ("vbpsmc", "psmc"):
+                assert np.all(np.linalg.norm(sub["force"], axis=1) <= shield.force_bound[0] * 1.001)
+            peak = max(peak, np.linalg.norm(sub["ee_vel"], axis=1).max())
+        error = np.linalg.norm(shield.measure() - shield.command)
+        assert error < 0.001, error
+    if servo == "vbpsmc":
+        proxy_speed = np.linalg.norm(np.diff(sub["proxy"], axis=0), axis=1) / 0.001
+        assert proxy_speed.max() <= V * (1 + 1e-9)
+        assert peak < 1.2 * V, peak / V
+    if servo == "pid":
+        assert peak > 2 * V, peak / V
+
+
+def test_task_space_is_refused_where_it_does_not_fit() -> None:
+    from gymnasium.envs.mujoco.reacher_v5 import ReacherEnv
+
+    limited = ReacherEnv()
+    limited.model.jnt_limited[0] = 1
+    with pytest.raises(ValueError, match="base joint that turns freely"):
+        ServoShield(limited, space="task")
+    tilted = ReacherEnv()
+    tilted.model.jnt_axis[1] = (1.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="planar arm of two hinges about the z axis"):
+        ServoShield(tilted, space="task")
+    assert tilted.model.opt.timestep == ReacherEnv().model.opt.timestep  # left as it was

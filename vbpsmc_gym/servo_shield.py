@@ -25,6 +25,15 @@ has. The paper's gains
 (80,000 N/m ... on a 1-2 kg arm) are the template: the same ratios ``B/K``, ``L/K`` scaled to
 each joint's inertia (the paper's ``K``, ``B``, ``L`` as they stand make Pusher's joints chatter
 in a torque-saturated limit cycle, standing still).
+
+Task space (``space="task"``, a planar arm of two hinges: Reacher's fingertip in x-y): the
+same rule on the task-space inertia ``Λ = (J M⁻¹ Jᵀ)⁻¹``, whose smallest eigenvalue over the
+reach (Reacher: 21 kg; the heaviest direction, towards the stretched arm, exceeds 800 kg) is
+the design mass; ``F`` the largest force whose ``Jᵀ f`` every motor delivers anywhere in the
+reach; ``V`` the point's speed limit; ``norm="l2"`` (:func:`task_gains`). The action is
+mapped onto a box clear of the base (:meth:`Annulus.box`; Reacher: ``x ∈ [0.039, 0.145]``,
+``|y| ≤ 0.122`` m), so that no straight path of the proxy crosses the singular poses. Its
+targets outside that box cannot be reached: for the reach task, use joint space.
 """
 
 from __future__ import annotations
@@ -50,6 +59,8 @@ TICK = 0.001
 BANDWIDTH, DAMPING, JOINT_SPEED = 50.0, 2.0, 2.0
 #: The part of each joint's range left out at either end of the action map.
 MARGIN = 0.05
+#: The part of the point's reach left out at either end of the task-space annulus.
+TASK_MARGIN = 0.1
 #: Speeds up to this fraction above the limit are not counted (as in ``VBPSMCArm-v0``).
 SPEED_TOLERANCE = 0.01
 # The action map of a joint without limits (Reacher's shoulder): one turn.
@@ -93,11 +104,146 @@ def default_gains(
     return out
 
 
+class Annulus(NamedTuple):
+    """The task-space reach of a planar arm: radii about its base joint's axis (x-y) [m]."""
+
+    centre: tuple[float, float]  # the base joint's axis, in the x-y plane
+    r_low: float
+    r_high: float
+    bearing: float  # the point's bearing at the initial pose [rad]
+
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The task-space command box: the largest rectangle in the annulus past ``r_low``.
+
+        In the frame turned by :attr:`bearing`: ``x ∈ [r_low, r_high cos φ]``, ``|y| ≤
+        r_high sin φ``, ``φ`` maximising the area. Convex and clear of the base, so that the
+        proxy's straight path between two commands stays in it, away from the singular poses
+        (a path across the base would fold the arm onto its elbow's limit).
+        """
+        phi = np.linspace(0.0, math.pi / 2, 9001)
+        area = (self.r_high * np.cos(phi) - self.r_low) * np.sin(phi)
+        best = float(phi[int(np.argmax(area))])
+        x, y = self.r_high * math.cos(best), self.r_high * math.sin(best)
+        return np.array([self.r_low, -y]), np.array([x, y])
+
+
+#: Samples of the elbow's range, for the reach and the task-space gains.
+_REACH_SAMPLES = 721
+
+
+def planar_annulus(model: mujoco.MjModel, data: mujoco.MjData, robot: PeerRobot) -> Annulus:
+    """The reach of a planar two-hinge arm (Reacher) less :data:`TASK_MARGIN`, at ``data``.
+
+    The point's distance from the base joint's axis over the elbow's range, ``r_min`` to
+    ``r_max``; the annulus is ``[r_min + m r_max, (1 - m) r_max]`` (``m`` the margin), which
+    keeps the command clear of the singular poses: the arm stretched out and the arm folded
+    onto its base.
+
+    Raises:
+        ValueError: Unless the arm is two hinges about the z axis (a point in the x-y plane),
+            the first of them unlimited; for more joints (a redundant arm: no null-space rule
+            is offered).
+    """
+    n = len(robot.ids)
+    if n > 2:
+        raise ValueError(
+            f"task space is offered for two joints (a planar arm's point in x-y); {n} joints "
+            f"({', '.join(robot.joints)}) are redundant for a point, and no null-space rule "
+            "is offered: use space='joint'"
+        )
+    hinge = mujoco.mjtJoint.mjJNT_HINGE
+    planar = all(
+        model.jnt_type[j] == hinge and abs(abs(data.xaxis[j, 2]) - 1.0) < 1e-9 for j in robot.ids
+    )
+    if n != 2 or not planar:
+        raise ValueError(
+            "task space is offered for a planar arm of two hinges about the z axis "
+            f"(Reacher's), got joints {robot.joints}"
+        )
+    base = robot.ids[0]
+    if model.jnt_limited[base]:
+        raise ValueError(f"task space needs a base joint that turns freely, {robot.joints[0]!r} "
+                         "is limited")  # fmt: skip
+    centre = data.xanchor[base, :2].copy()
+    d = point_position(data, robot)[:2] - centre
+    radii = [float(np.linalg.norm(point_position(scratch, robot)[:2] - centre))
+             for scratch in _elbow_poses(model, data, robot)]  # fmt: skip
+    r_min, r_max = min(radii), max(radii)
+    low, high = r_min + TASK_MARGIN * r_max, (1.0 - TASK_MARGIN) * r_max
+    if not low < high:
+        raise ValueError(f"the point's reach [{r_min:.3g}, {r_max:.3g}] m leaves no annulus")
+    return Annulus((float(centre[0]), float(centre[1])), low, high, math.atan2(d[1], d[0]))
+
+
+def task_gains(
+    model: mujoco.MjModel, robot: PeerRobot, reach: Annulus, speed: float
+) -> dict[str, Any]:
+    """Task-space gains for a planar arm over its annulus (``norm="l2"``).
+
+    The design mass ``m`` is the smallest eigenvalue of the task-space inertia
+    ``Λ = (J M⁻¹ Jᵀ)⁻¹`` over the annulus (the lightest direction anywhere: no direction is
+    stiffer than the bandwidth), then ``K = m ω²``, ``B = 2 ζ m ω``, ``L = K ω / 20`` as in
+    joint space; ``F`` the largest force whose torques ``Jᵀ f`` every motor can deliver
+    anywhere in the annulus (``min_i τ_i / max ‖J_i‖``); ``V`` the speed limit.
+    """
+    data = mujoco.MjData(model)
+    masses, lever = [], np.zeros(len(robot.ids))
+    full = np.zeros((model.nv, model.nv))
+    jac = np.zeros((3, model.nv))
+    for scratch in _elbow_poses(model, data, robot, reach):
+        mujoco.mj_fullM(model, scratch, full)
+        _jacobian(model, scratch, robot, jac)
+        J = jac[:2, robot.dofs]
+        inv = J @ np.linalg.inv(full)[np.ix_(robot.dofs, robot.dofs)] @ J.T
+        masses.append(1.0 / float(np.linalg.eigvalsh(inv)[-1]))
+        lever = np.maximum(lever, np.linalg.norm(J, axis=0))
+    lever[0] = max(lever[0], reach.r_high)  # the base's lever is the radius: at most r_high
+    joint = default_gains(model, data, robot.dofs, robot.actuators)
+    m, w, zeta = min(masses), BANDWIDTH, DAMPING
+    K = m * w * w
+    force = float(np.min(np.asarray(joint["F"]) / lever))
+    return {"K": K, "B": 2 * zeta * m * w, "L": K * w / 20.0, "F": force, "V": float(speed),
+            "H": PAPER_GAINS["H"], "T": TICK, "norm": "l2"}  # fmt: skip
+
+
+def _elbow_poses(
+    model: mujoco.MjModel, data: mujoco.MjData, robot: PeerRobot, reach: Annulus | None = None
+) -> Any:
+    """Scratch data at ``data``'s pose with the elbow over its range, forward-computed.
+
+    With ``reach``: only the poses whose point lies in the annulus.
+    """
+    elbow = robot.ids[1]
+    lo, hi = model.jnt_range[elbow] if model.jnt_limited[elbow] else _UNLIMITED
+    scratch = mujoco.MjData(model)
+    adr = model.jnt_qposadr[elbow]
+    for q in np.linspace(lo, hi, _REACH_SAMPLES):
+        scratch.qpos[:], scratch.qvel[:] = data.qpos, 0.0
+        scratch.qpos[adr] = q
+        mujoco.mj_forward(model, scratch)
+        if reach is not None:
+            r = float(np.linalg.norm(point_position(scratch, robot)[:2] - reach.centre))
+            if not reach.r_low <= r <= reach.r_high:
+                continue
+        yield scratch
+
+
+def _jacobian(
+    model: mujoco.MjModel, data: mujoco.MjData, robot: PeerRobot, out: np.ndarray
+) -> None:
+    """The watched point's translational Jacobian into ``out`` (3 × nv)."""
+    if robot.body_point:
+        mujoco.mj_jacBody(model, data, out, None, robot.point_id)
+    else:
+        mujoco.mj_jacSite(model, data, out, None, robot.point_id)
+
+
 class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.RecordConstructorArgs):
-    """A Gymnasium MuJoCo env's motors behind a 1 kHz position servo (joint space).
+    """A Gymnasium MuJoCo env's motors behind a 1 kHz position servo (joint or task space).
 
     The action ``Box(-1, 1, (nu,))`` is mapped onto each servoed joint's range less
-    :data:`MARGIN` at either end (one turn, ``±π``, for a joint without limits); a non-finite
+    :data:`MARGIN` at either end (one turn, ``±π``, for a joint without limits), or in task
+    space onto the box of :meth:`Annulus.box`; a non-finite
     action is not applied (the last valid command is held and ``info["invalid_action"]`` is
     True), as in ``VBPSMCArm-v0``. The peer's observation and reward are its own; its control
     cost, computed from the action in the peer, is computed from the controls the motors
@@ -115,8 +261,11 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         env: A Gymnasium ``MujocoEnv`` (its ``unwrapped``) with a motor on each actuated hinge
             or slide joint, whose step is ``do_simulation``, ``_get_obs()``, ``_get_rew(action)``.
         servo: A servo name (:data:`~vbpsmc_gym.servos.SERVOS`) or a ``Servo``.
-        space: ``"joint"`` (each actuated joint servoed on its own); task space is not
-            offered here yet.
+        space: ``"joint"`` (each actuated joint servoed on its own, ``norm="axis"``) or
+            ``"task"``: the point's x-y position, for a planar arm of two hinges about z
+            (Reacher), ``τ = Jᵀ f``, ``norm="l2"``; the action is mapped onto a box in the
+            arm's reach (:meth:`Annulus.box`), and the default gains are
+            :func:`task_gains`' (``V``: the speed limit).
         servo_params: Gains overriding the defaults from the model (module docstring).
         speed_limit: The point's speed limit [m/s] that ``violations["speed"]`` counts;
             ``None``: the fastest the joints can move it at ``joint_speed`` from the initial
@@ -132,7 +281,8 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
             ``_get_obs``/``_get_rew(action)``.
         ValueError: For actuators that are not motors of hinge or slide joints, an unknown
             site or body, an unknown servo or parameter, a ``dt`` that is not a whole number
-            of ticks, or ``space="task"``.
+            of ticks, or ``space="task"`` on an arm that is not planar with two hinges (a
+            redundant arm among them: no null-space rule is offered).
 
     Example:
         >>> import gymnasium as gym
@@ -173,22 +323,25 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
                     f"{type(peer).__name__} has no {name}() of {arity} argument(s): ServoShield "
                     "needs a step of the form do_simulation, _get_obs(), _get_rew(action)"
                 )
-        if space != "joint":
-            raise ValueError(
-                f"space must be 'joint' (task space is not offered yet), got {space!r}"
-            )
+        if space not in ("joint", "task"):
+            raise ValueError(f"space must be 'joint' or 'task', got {space!r}")
         model, data = peer.model, peer.data
         robot = peer_robot(model, site, body)
         joints, ids, actuators = robot.joints, robot.ids, robot.actuators
         ticks = peer.dt / TICK
         if abs(ticks - round(ticks)) > 1e-9 * ticks or round(ticks) < 1:
             raise ValueError(f"dt = {peer.dt} s is not a whole number of {TICK} s ticks")
+        #: The task-space annulus (``None`` in joint space).
+        self.reach: Annulus | None = None
         with _at_initial_pose(peer):  # the default gains and speed limit: of the initial pose
             self._defaults = default_gains(model, data, robot.dofs, actuators, joint_speed)
             #: The point's speed limit [m/s] that ``violations["speed"]`` counts.
             self.speed_limit = checked_speed_limit(
                 speed_limit, model, data, robot, self._defaults["V"]
             )
+            if space == "task":
+                self.reach = planar_annulus(model, data, robot)
+                self._defaults = task_gains(model, robot, self.reach, self.speed_limit)
         #: The peer's own timestep, frame skip and integrator, before the re-timing.
         self.peer_timestep, self.peer_frame_skip = float(model.opt.timestep), int(peer.frame_skip)
         self.peer_integrator = int(model.opt.integrator)
@@ -197,21 +350,26 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         peer.frame_skip = round(ticks)
         try:
             self.shield = Shield(
-                model, data, joints=joints, actuators=None, space="joint", servo=servo,
+                model, data, joints=joints, actuators=None, space=space, servo=servo,
                 servo_params=servo_params, defaults=self._gains_for,
                 force_bound=self._bound_for(servo), n_substeps=peer.frame_skip,
-                record_substeps=record_substeps, dims=3, **robot.point,  # (a bool, checked)
+                record_substeps=record_substeps, dims=2 if self.reach else 3,
+                **robot.point,  # (record_substeps: a bool, checked)
             )  # fmt: skip
         except BaseException:  # refused (gains, names): the caller's env as it was
             model.opt.timestep, model.opt.integrator = self.peer_timestep, self.peer_integrator
             peer.frame_skip = self.peer_frame_skip
             raise
         self.shield.cfg[CFG.speed_thr, 0] = self.speed_limit * (1.0 + SPEED_TOLERANCE)
-        low, high = self._ranges(model, ids)
+        if self.reach is None:
+            low, high = self._ranges(model, ids)
+        else:  # the box, in the frame turned by the bearing
+            low, high = self.reach.box()
+            self._turn = (math.cos(self.reach.bearing), math.sin(self.reach.bearing))
         self._cmd_low, self._cmd_half = low, (high - low) / 2.0
         self._map = (low.tolist(), self._cmd_half.tolist())  # for the step's Python arithmetic
         self.action_space = spaces.Box(-1.0, 1.0, (len(joints),), np.float32)
-        self._command = np.zeros(len(joints))
+        self._command = np.zeros(self.shield.n)
         self._robot = robot
 
     @staticmethod
@@ -246,16 +404,22 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         return self.shield.servo
 
     def command_of(self, action: np.ndarray) -> np.ndarray:
-        """The command an action in ``[-1, 1]`` maps onto (joint positions)."""
+        """The command an action in ``[-1, 1]`` maps onto (joint positions, or the point)."""
         return np.array(self._mapped(np.asarray(action, dtype=np.float64).tolist()))
 
     def _mapped(self, values: list[float]) -> list[float]:
-        """The action map on a few numbers: ``low + (clip(a) + 1) · half`` per joint.
+        """The action map on a few numbers: ``low + (clip(a) + 1) · half`` per coordinate.
 
-        Python's arithmetic on a list costs less than numpy's calls on a few numbers.
+        In task space those are the point in the box's frame (:meth:`Annulus.box`), then
+        turned by the bearing about the base. Python's arithmetic on a list costs less than
+        numpy's calls on a few numbers.
         """
         clipped = [min(max(v, -1.0), 1.0) for v in values]
-        return [lo + (v + 1.0) * h for v, lo, h in zip(clipped, *self._map, strict=True)]
+        mapped = [lo + (v + 1.0) * h for v, lo, h in zip(clipped, *self._map, strict=True)]
+        if self.reach is None:
+            return mapped
+        (u, w), (x, y), (c, s) = mapped, self.reach.centre, self._turn
+        return [x + c * u - s * w, y + s * u + c * w]
 
     def set_servo(self, servo: Any, servo_params: Mapping[str, Any] | None = None) -> None:
         """Another servo, from the model's default gains for a name (see ``ServoShield``)."""
@@ -274,8 +438,16 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
 
     @property
     def held_action(self) -> np.ndarray:
-        """The action of the held command (the ``command_delay`` event holds it at reset)."""
-        return (self._command - self._cmd_low) / self._cmd_half - 1.0
+        """The action of the held command (the ``command_delay`` event holds it at reset).
+
+        In task space, of the held point in the box's frame (a point outside the box gives
+        an action outside ``[-1, 1]``).
+        """
+        held = self._command
+        if self.reach is not None:
+            (u, w), (c, s) = held - np.asarray(self.reach.centre), self._turn
+            held = np.array([c * u + s * w, -s * u + c * w])
+        return (held - self._cmd_low) / self._cmd_half - 1.0
 
     def spike_from(self) -> np.ndarray:
         """The action a wrong command is farthest from (``command_spike``): the held one."""
@@ -422,10 +594,7 @@ class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
     def _watch(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """One frame's figures, into the step's statistics."""
         robot, st = self._robot, self._stats
-        if robot.body_point:
-            mujoco.mj_jacBody(model, data, self._jac, None, robot.point_id)
-        else:
-            mujoco.mj_jacSite(model, data, self._jac, None, robot.point_id)
+        _jacobian(model, data, robot, self._jac)
         speed = float(np.linalg.norm(self._jac @ data.qvel))
         torque = data.actuator_force[robot.actuators] * self._gear
         ratio = float(np.max(np.abs(torque) / self.force_bound))
