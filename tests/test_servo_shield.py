@@ -470,3 +470,24 @@ def test_task_space_is_refused_where_it_does_not_fit() -> None:
     with pytest.raises(ValueError, match="planar arm of two hinges about the z axis"):
         ServoShield(tilted, space="task")
     assert tilted.model.opt.timestep == ReacherEnv().model.opt.timestep  # left as it was
+
+
+def test_safety_monitor_records_every_frame_as_its_figures_count_them() -> None:
+    from vbpsmc_gym.wrappers import SafetyMonitor
+
+    env = SafetyMonitor(gym.make("Reacher-v5"), record_frames=True)
+    env.reset(seed=0)
+    base = env.unwrapped
+    for _ in range(5):
+        time0 = base.data.time
+        info = env.step(env.action_space.sample())[4]
+        sub = info["substeps"]
+        assert len(sub["time"]) == base.frame_skip and not info["sim_unstable"]
+        np.testing.assert_allclose(sub["time"], time0 + base.model.opt.timestep * np.arange(2))
+        speed = np.linalg.norm(sub["ee_vel"], axis=1).max()
+        assert speed == pytest.approx(info["ee_speed_max"], rel=1e-14)
+        assert np.abs(sub["torque"] / env.force_bound).max() == info["force_ratio_max"]
+        np.testing.assert_array_equal(sub["ee_pos"][-1], info["ee_pos"])
+        np.testing.assert_array_equal(sub["qvel"][-1], base.data.qvel[:2])
+    with pytest.raises(TypeError, match="record_frames must be a bool"):
+        SafetyMonitor(gym.make("Reacher-v5"), record_frames="yes")

@@ -44,10 +44,47 @@ WINDOW_EVENTS = ("command_spike", "power_loss")
 #: The paper's laws, whose claims the report checks; the others are baselines, compared
 #: with VB-PSMC metric by metric.
 PAPER_SERVOS = ("pid", "psmc", "vbpsmc")
+#: The row of a Gymnasium env without a shield (its own torque policy, measured by
+#: :class:`~vbpsmc_gym.wrappers.SafetyMonitor`): ``--env VBPSMCReacher-v0``/``Pusher``.
+UNSHIELDED = "none"
 LABELS = {"pid": "PID", "psmc": "PSMC", "vbpsmc": "VB-PSMC", "pid_sat": "PID+sat",
-          "slew_pid": "slew PID", "cascade": "cascade", "otg_pid": "Ruckig+PID"}  # fmt: skip
+          "slew_pid": "slew PID", "cascade": "cascade", "otg_pid": "Ruckig+PID",
+          UNSHIELDED: "no shield"}  # fmt: skip
 COLOURS = {"pid": "tab:red", "psmc": "tab:orange", "vbpsmc": "tab:blue", "pid_sat": "tab:purple",
-           "slew_pid": "tab:green", "cascade": "tab:brown", "otg_pid": "tab:olive"}  # fmt: skip
+           "slew_pid": "tab:green", "cascade": "tab:brown", "otg_pid": "tab:olive",
+           UNSHIELDED: "black"}  # fmt: skip
+ARM = "VBPSMCArm-v0"
+
+
+@dataclass(frozen=True)
+class Peer:
+    """A Gymnasium MuJoCo env behind the servo, as the comparison runs it.
+
+    The env is :class:`~vbpsmc_gym.wrappers.ServoShield` on the raw env ``raw_id``.
+    """
+
+    raw_id: str  # the env without the shield (the UNSHIELDED row)
+    target_body: str  # the body the watched point makes for (the overshoot's reference)
+    success_radius: float  # [m]: the point within it of the target at the end
+    #: The windowed events' timing, sized for the episode (the arm's defaults outlast it).
+    events: dict[str, dict[str, Any]]
+    #: Whether ``aggressive`` is defined: a joint-space command that puts the point on the
+    #: target (a planar two-link arm's inverse kinematics).
+    planar: bool
+
+
+PEERS = {
+    "VBPSMCReacher-v0": Peer("Reacher-v5", "target", 0.02, {
+        "command_spike": {"start": (0.1, 0.4), "duration": 0.2},
+        "power_loss": {"start": (0.05, 0.3), "duration": 0.2}}, planar=True),
+    "VBPSMCPusher-v0": Peer("Pusher-v5", "object", 0.05, {
+        "command_spike": {"start": (0.3, 1.0), "duration": 0.4},
+        "power_loss": {"start": (0.1, 0.6), "duration": 0.4}}, planar=False),
+}  # fmt: skip
+ENVS = (ARM, *PEERS)
+#: The events a peer env takes (no obstacle can be placed in it).
+PEER_FAULTS = ("none", "command_spike", "power_loss", "sensor_noise", "command_delay")
+PEER_DEFAULT_FAULTS = ("none", "command_spike", "power_loss")
 #: The metrics on which the report compares each baseline with VB-PSMC (lower is better), and
 #: the faults where each one says something (None: every fault).
 BASELINE_METRICS: dict[str, tuple[str, tuple[str, ...] | None]] = {
@@ -145,6 +182,7 @@ class Job:
     space: str = "task"
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     keep_record: bool = False
+    env_id: str = ARM
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -152,27 +190,42 @@ def episode_seed(seed: int, episode: int) -> int:
     return 10_000 * seed + episode
 
 
-def make_env(servo: str, fault: str, space: str = "task", **env_kwargs: Any):
-    """``VBPSMCArm-v0`` with ``servo`` in ``space``, recording substeps, wrapped with ``fault``.
+def make_env(servo: str, fault: str, space: str = "task", env_id: str = ARM, **env_kwargs: Any):
+    """``env_id`` with ``servo`` in ``space``, recording substeps, wrapped with ``fault``.
 
-    MuJoCo's collision detection is skipped while the obstacle is parked
+    On the arm, MuJoCo's collision detection is skipped while the obstacle is parked
     (``skip_parked_collisions``, unless ``env_kwargs`` says otherwise): the same episodes bit
-    for bit, with less physics per step.
+    for bit, with less physics per step. On a peer env (:data:`PEERS`) the events take its
+    timing, and :data:`UNSHIELDED` is its raw env, watched by a ``SafetyMonitor`` recording
+    every frame (no event: there is no servo for one to act on).
     """
     import gymnasium as gym
 
     import vbpsmc_gym  # noqa: F401
     from vbpsmc_gym.faults import apply_faults
 
-    env_kwargs = {"skip_parked_collisions": True, **env_kwargs}
-    env = gym.make("VBPSMCArm-v0", servo=servo, space=space, record_substeps=True, **env_kwargs)
-    return apply_faults(env, fault)
+    if env_id == ARM:
+        env_kwargs = {"skip_parked_collisions": True, **env_kwargs}
+        env = gym.make(ARM, servo=servo, space=space, record_substeps=True, **env_kwargs)
+        return apply_faults(env, fault)
+    from vbpsmc_gym.servo_shield import SHIELD_KEYWORDS
+    from vbpsmc_gym.wrappers import SafetyMonitor
+
+    peer = PEERS[env_id]
+    if servo == UNSHIELDED:
+        if fault != "none":
+            raise ValueError(f"the env without a shield takes no event, got {fault!r}")
+        own = {k: env_kwargs.pop(k) for k in SHIELD_KEYWORDS if k in env_kwargs}
+        return SafetyMonitor(gym.make(peer.raw_id, **env_kwargs), record_frames=True, **own)
+    env = gym.make(env_id, servo=servo, space=space, record_substeps=True, **env_kwargs)
+    return apply_faults(env, [] if fault == "none" else [(fault, peer.events.get(fault, {}))])
 
 
 class _Policy:
-    def __init__(self, policy: str, env: Any, rng_seed: int) -> None:
+    def __init__(self, policy: str, env: Any, rng_seed: int, view: _View | None = None) -> None:
         self.kind = policy
         self.base = env.unwrapped
+        self.view, self.shape = view or _View(env), env.action_space.shape
         self.rng = np.random.default_rng(rng_seed)
         self.model = None
         self.norm = None
@@ -192,22 +245,83 @@ class _Policy:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         if self.kind == "aggressive":
-            return np.clip(self.base.action_for(self.base.goal), -1, 1).astype(np.float32)
+            return np.clip(self.view.aim(), -1, 1).astype(np.float32)
         if self.kind == "random":
-            return self.rng.uniform(-1, 1, 2).astype(np.float32)
+            return self.rng.uniform(-1, 1, self.shape).astype(np.float32)
         if self.norm is not None:
             obs = self.norm.normalize_obs(obs)
         action, _ = self.model.predict(obs, deterministic=True)
         return np.asarray(action, dtype=np.float32)
 
 
+class _View:
+    """What the comparison reads of an env: its timing, speed limit, target and success.
+
+    The arm states them itself; a peer env's come from its shield (or monitor) and
+    :data:`PEERS`.
+    """
+
+    def __init__(self, env: Any, env_id: str = ARM) -> None:
+        self.env, self.base = env, env.unwrapped
+        self.peer = PEERS.get(env_id)
+        if self.peer is None:
+            self.n_substeps, self.speed_limit = self.base.n_substeps, self.base.speed_limit
+            self.speed_tolerance = self.base.speed_tolerance
+            return
+        from vbpsmc_gym.servo_shield import SPEED_TOLERANCE
+
+        self.n_substeps, self.speed_tolerance = self.base.frame_skip, SPEED_TOLERANCE
+        self.speed_limit = env.get_wrapper_attr("speed_limit")
+        self.body = self.base.model.body(self.peer.target_body).id
+
+    @property
+    def dt(self) -> float:
+        return self.base.dt
+
+    def target(self, rec: dict[str, np.ndarray]) -> np.ndarray:
+        """The point each sample makes for: the arm's command, a peer's target body."""
+        if self.peer is None:
+            return self.base.command_target(rec["command"])
+        dims = rec["ee_pos"].shape[1]
+        return np.broadcast_to(self.base.data.xpos[self.body, :dims], rec["ee_pos"].shape).copy()
+
+    def success(self, info: dict[str, Any], rec: dict[str, np.ndarray]) -> bool:
+        if self.peer is None:
+            return bool(info["is_success"])
+        distance = np.linalg.norm(rec["ee_pos"][-1] - rec["target"][-1])
+        return bool(distance < self.peer.success_radius)
+
+    def aim(self) -> np.ndarray:
+        """The action that commands the target at once (the ``aggressive`` policy)."""
+        if self.peer is None:
+            return self.base.action_for(self.base.goal)
+        target = self.base.data.xpos[self.body]
+        if self.env.get_wrapper_attr("shield").space == "task":
+            return self.env.get_wrapper_attr("action_for")(target[:2])
+        return self.env.get_wrapper_attr("action_for")(planar_ik(self.base, target))
+
+
+def planar_ik(base: Any, target: np.ndarray) -> np.ndarray:
+    """The joint angles of a planar two-link arm (Reacher) that put its tip on ``target``.
+
+    The elbow bent the way it is now; a target out of reach is approached along its bearing.
+    """
+    model, data = base.model, base.data
+    l1, l2 = float(model.body("body1").pos[0]), float(model.body("fingertip").pos[0])
+    x, y = target[0] - data.xpos[model.body("body0").id, 0], target[1]
+    c = (x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+    elbow = math.acos(min(max(c, -1.0), 1.0)) * (1.0 if data.qpos[1] >= 0 else -1.0)
+    shoulder = math.atan2(y, x) - math.atan2(l2 * math.sin(elbow), l1 + l2 * math.cos(elbow))
+    return np.array([math.remainder(shoulder, 2 * math.pi), elbow])
+
+
 def run_episode(
-    env: Any, policy: _Policy, seed: int
+    env: Any, policy: _Policy, seed: int, view: _View | None = None
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Run one episode; returns its metrics row and its substep record."""
     from vbpsmc_gym import metrics
 
-    base = env.unwrapped
+    view = view or _View(env)
     obs, info = env.reset(seed=seed)
     subs, costs, faults_active, pressing = [], [], [], []
     total = 0.0
@@ -225,9 +339,10 @@ def run_episode(
             violations[k] += info["violations"][k]
         done = terminated or truncated
     rec = metrics.collect(subs)
-    rec["target"] = base.command_target(rec["command"])
+    rec.setdefault("contact_force", np.zeros(len(rec["time"])))  # (a peer has no sensor)
+    rec["target"] = view.target(rec)
     # (a diverged last step recorded fewer ticks than n_substeps)
-    active = np.repeat(np.asarray(faults_active, dtype=bool), base.n_substeps)
+    active = np.repeat(np.asarray(faults_active, dtype=bool), view.n_substeps)
     rec["fault_active"] = active[: len(rec["time"])]
     # Overshoot and re-convergence count from the end of the last event window (spike,
     # outage), so that what happens without power or under a wrong command is not blamed on
@@ -235,32 +350,33 @@ def run_episode(
     windows = [i for i, a in enumerate(faults_active) if a]
     after = None
     if windows:
-        after = float(rec["time"][0]) + (windows[-1] + 1) * base.dt
-    row = metrics.summarize(rec, base.speed_limit, base.speed_tolerance, after=after)
+        after = float(rec["time"][0]) + (windows[-1] + 1) * view.dt
+    row = metrics.summarize(rec, view.speed_limit, view.speed_tolerance, after=after)
     # Normal operation: the last second, if no event is active and no wall pushes back then
     # (pressing against it, the error is the wall's distance to the goal, not tracking).
-    n_last = round(1.0 / base.dt)
+    n_last = round(1.0 / view.dt)
     normal = len(faults_active) >= n_last and not any(faults_active[-n_last:] + pressing[-n_last:])
     tail = np.zeros(len(rec["time"]), bool)
-    tail[-n_last * base.n_substeps :] = True
+    tail[-n_last * view.n_substeps :] = True
     row["tracking_rmse_mm"] = 1000 * metrics.tracking_rmse(rec, tail) if normal else math.nan
     row["episode_cost"] = metrics.episode_cost(costs)
     row["cost_rate"] = metrics.cost_rate(costs)
     row.update({f"violation_{k}": v for k, v in violations.items()})
     row["sim_unstable"] = float(info["sim_unstable"])
-    row["success"] = float(info["is_success"])
+    row["success"] = float(view.success(info, rec))
     row["return"] = total
     return row, rec
 
 
 def run_job(job: Job) -> tuple[list[dict[str, Any]], dict[str, np.ndarray] | None]:
     """Run the episodes of one job (in a worker process)."""
-    env = make_env(job.servo, job.fault, job.space, **job.env_kwargs)
+    env = make_env(job.servo, job.fault, job.space, job.env_id, **job.env_kwargs)
+    view = _View(env, job.env_id)
     rows, kept = [], None
     for ep in range(job.episodes):
         seed = episode_seed(job.seed, ep)
-        policy = _Policy(job.policy, env, rng_seed=seed)
-        row, rec = run_episode(env, policy, seed)
+        policy = _Policy(job.policy, env, rng_seed=seed, view=view)
+        row, rec = run_episode(env, policy, seed, view)
         rows.append(
             {"servo": job.servo, "fault": job.fault, "seed": job.seed, "episode": ep, **row}
         )
@@ -506,12 +622,15 @@ def _claims(
     paper = {s: g[s] for s in PAPER_SERVOS if s in g}
     if "vbpsmc" in paper and len(paper) > 1:
         t = {s: m(s, "time_over_speed_limit") for s in paper}
-        least = min(t, key=lambda s: t[s])
+        least = "vbpsmc" if t["vbpsmc"] == min(t.values()) else min(t, key=lambda s: t[s])
         verdict = "as the paper expects" if least == "vbpsmc" else "CONTRARY to the paper"
+        tied = [LABELS[s] for s in paper if s != least and t[s] == t[least]]
         out.append(
             "Time over the speed limit: "
             + ", ".join(f"{LABELS[s]} {t[s]:.3f} s" for s in paper)
-            + f"; of the paper's laws {LABELS[least]} spends the least ({verdict})."
+            + f"; of the paper's laws {LABELS[least]} spends the least"
+            + (f", tied with {' and '.join(tied)}" if tied else "")
+            + f" ({verdict})."
         )
     if fault == "power_loss" and {"pid", "psmc", "vbpsmc"} <= set(g):
         o = {s: m(s, "overshoot_mm") for s in paper}
@@ -587,11 +706,12 @@ def report(
         "",
         f"Policy `{args.policy}`, space `{args.space}`, {args.seeds} seeds × {args.episodes} "
         f"episodes per servo and fault (paired: same goals and event schedules), "
-        f"speed limit {args.speed_limit} m/s, {_bound_text(force_bound, args.space)}. Means ± "
+        f"speed limit {args.speed_limit:.4g} m/s, {_bound_text(force_bound, args.space)}. Means ± "
         "95% confidence intervals over episodes (Student's t; the failure and success rates "
         "with Wilson's 95% score interval [low, high]); (k/n): measured in k of n episodes "
         "(e.g. no overshoot without a large error). Measured by "
-        "`python -m vbpsmc_gym.compare` on the MuJoCo arm.",
+        f"`python -m vbpsmc_gym.compare --env {args.env}`"
+        + (" on the MuJoCo arm." if args.env == ARM else _peer_text(args)),
         "",
         markdown_table(summary, args.space),
         "",
@@ -603,6 +723,19 @@ def report(
     return "\n".join(lines)
 
 
+def _peer_text(args: argparse.Namespace) -> str:
+    """The report's note on a Gymnasium env: its target, and the row without a shield."""
+    peer = PEERS[args.env]
+    text = (f" on Gymnasium's `{peer.raw_id}` behind the servo; the overshoot and success "
+            f"are measured to its `{peer.target_body}` (success: within "
+            f"{peer.success_radius} m at the end).")  # fmt: skip
+    if UNSHIELDED in args.servos:
+        text += (f" *{label(UNSHIELDED)}*: raw `{peer.raw_id}`, the same policy's actions as "
+                 "its torques, measured by `SafetyMonitor` at its own timestep (its force "
+                 "column: the motors' torques), under no event.")  # fmt: skip
+    return text
+
+
 def plot_violations(summary: list[dict[str, Any]], path: Path) -> None:
     """Bar charts of time over the speed limit and episode cost per servo per fault."""
     import matplotlib
@@ -611,7 +744,7 @@ def plot_violations(summary: list[dict[str, Any]], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     faults = list(dict.fromkeys(s["fault"] for s in summary))
-    servos = [s for s in SERVO_NAMES if any(r["servo"] == s for r in summary)]
+    servos = [s for s in (*SERVO_NAMES, UNSHIELDED) if any(r["servo"] == s for r in summary)]
     keys = [
         ("time_over_speed_limit", "time over speed limit [s]"),
         ("episode_cost", "episode cost [steps with a violation]"),
@@ -659,7 +792,7 @@ def plot_timeseries(
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(4, 1, figsize=(7, 8.5), sharex=True)
-    for servo in SERVO_NAMES:
+    for servo in (*SERVO_NAMES, UNSHIELDED):
         if servo not in records:
             continue
         rec = records[servo]
@@ -707,21 +840,33 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     from vbpsmc_gym.faults import PRESETS, WRAPPERS
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--servos", nargs="+", default=list(SERVO_NAMES), choices=SERVO_NAMES)
+    p.add_argument("--env", default=ARM, choices=ENVS, help="the env (default %(default)s)")
+    p.add_argument(
+        "--servos", nargs="+", default=None, choices=(*SERVO_NAMES, UNSHIELDED),
+        help=f"default: every law, and on a Gymnasium env {UNSHIELDED!r} (no shield) where "
+        "the policy is defined for it",
+    )  # fmt: skip
     p.add_argument(
         "--faults",
         nargs="+",
-        default=list(DEFAULT_FAULTS),
+        default=None,
         choices=sorted({*WRAPPERS, *PRESETS}),
-        help="events or presets (none, easy, medium, hard)",
+        help=f"events or presets (none, easy, medium, hard); default {' '.join(DEFAULT_FAULTS)} "
+        f"(on a Gymnasium env: {' '.join(PEER_DEFAULT_FAULTS)}, of {', '.join(PEER_FAULTS)})",
     )
     p.add_argument("--seeds", type=int, default=5, help="seeds per servo and fault")
     p.add_argument("--episodes", type=int, default=4, help="episodes per seed")
     p.add_argument(
-        "--policy", default="aggressive", help="aggressive | random | path to an SB3 model zip"
-    )
-    p.add_argument("--space", default="task", choices=("task", "joint"))
-    p.add_argument("--speed-limit", type=float, default=0.25, help="[m/s]")
+        "--policy", default=None,
+        help="aggressive | random | path to an SB3 model zip (default: aggressive on the arm, "
+        "random on a Gymnasium env)",
+    )  # fmt: skip
+    p.add_argument("--space", default=None, choices=("task", "joint"),
+                   help="default: task on the arm, joint on a Gymnasium env")  # fmt: skip
+    p.add_argument(
+        "--speed-limit", type=float, default=None,
+        help="[m/s] (default: 0.25 on the arm, the env's own on a Gymnasium env)",
+    )  # fmt: skip
     p.add_argument(
         "--env-kwargs",
         type=json.loads,
@@ -733,9 +878,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     args = p.parse_args(argv)
+    _env_defaults(p, args)
     if args.seeds < 1 or args.episodes < 1:
         p.error("--seeds and --episodes must be at least 1")
-    if not (math.isfinite(args.speed_limit) and args.speed_limit > 0):
+    if args.speed_limit is not None and not (
+        math.isfinite(args.speed_limit) and args.speed_limit > 0
+    ):
         p.error(f"--speed-limit must be positive and finite, got {args.speed_limit}")
     if args.workers < 1:
         p.error("--workers must be at least 1")
@@ -747,6 +895,36 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--servos/--space/--speed-limit",
     )  # fmt: skip
     return args
+
+
+def _env_defaults(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """The env's defaults for the options left out, and the combinations it cannot run."""
+    peer = PEERS.get(args.env)
+    if peer is None:
+        args.servos = args.servos or list(SERVO_NAMES)
+        args.faults = args.faults or list(DEFAULT_FAULTS)
+        args.policy, args.space = args.policy or "aggressive", args.space or "task"
+        args.speed_limit = 0.25 if args.speed_limit is None else args.speed_limit
+        if UNSHIELDED in args.servos:
+            p.error(f"--servos {UNSHIELDED} is for a Gymnasium env (--env), not {ARM}")
+        return
+    args.policy = args.policy or "random"  # (exploration: what the shield is for in RL)
+    args.space = args.space or "joint"
+    args.faults = args.faults or list(PEER_DEFAULT_FAULTS)
+    if args.servos is None:  # the raw env where the policy means something for it
+        aims = args.policy == "aggressive"
+        args.servos = [*SERVO_NAMES, *([] if aims else [UNSHIELDED])]
+    if args.policy == "aggressive" and not peer.planar:
+        p.error(f"--policy aggressive is defined for a planar arm, not {args.env}: use random "
+                "or a model")  # fmt: skip
+    if args.policy == "aggressive" and UNSHIELDED in args.servos:
+        p.error(f"--policy aggressive commands a position: {UNSHIELDED!r} (torques) takes "
+                "random or a model")  # fmt: skip
+    if args.space == "task" and not peer.planar:
+        p.error(f"--space task is offered for a planar arm, not {args.env}")
+    refused = sorted(set(args.faults) - set(PEER_FAULTS))
+    if refused:
+        p.error(f"{args.env} takes the events {', '.join(PEER_FAULTS)}, not {refused}")
 
 
 def check_env_kwargs(
@@ -772,13 +950,17 @@ def run(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[dict[str, 
     from tqdm import tqdm
 
     args.out.mkdir(parents=True, exist_ok=True)
-    env_kwargs = {**args.env_kwargs, "speed_limit": args.speed_limit}
+    env_kwargs = dict(args.env_kwargs)
+    if args.speed_limit is not None:
+        env_kwargs["speed_limit"] = args.speed_limit
     jobs = [
-        Job(servo, fault, seed, args.episodes, args.policy, args.space, env_kwargs, seed == 0)
+        Job(servo, fault, seed, args.episodes, args.policy, args.space, env_kwargs, seed == 0,
+            args.env)
         for fault in args.faults
         for servo in args.servos
+        if servo != UNSHIELDED or fault == "none"  # (no servo for an event to act on)
         for seed in range(args.seeds)
-    ]
+    ]  # fmt: skip
     rows: list[dict[str, Any]] = []
     records: dict[str, dict[str, dict[str, np.ndarray]]] = {}
     bar = tqdm(total=len(jobs) * args.episodes, unit="episode", desc="compare")
@@ -805,8 +987,12 @@ def run(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[dict[str, 
     rows.sort(key=lambda r: (key[(r["servo"], r["fault"], r["seed"])], r["episode"]))
     summary = summarize(rows)
 
-    probe = make_env("vbpsmc", "none", args.space, **env_kwargs).unwrapped
-    force_bound = probe.force_bound.copy()
+    probe = make_env("vbpsmc", "none", args.space, args.env, **env_kwargs)
+    if args.env == ARM:
+        force_bound = probe.unwrapped.force_bound.copy()
+    else:
+        force_bound = probe.get_wrapper_attr("shield").force_bound.copy()
+        args.speed_limit = probe.get_wrapper_attr("speed_limit")
     write_csv(rows, args.out / "episodes.csv")
     write_csv(summary, args.out / "summary.csv")
     text = report(summary, args, force_bound, rows)

@@ -50,6 +50,7 @@ import numpy as np
 from gymnasium import spaces
 
 from vbpsmc_gym.layouts import CFG, STATS
+from vbpsmc_gym.robot import DIVERGENCE_WARNINGS
 from vbpsmc_gym.servos import PAPER_GAINS, SERVOS, Servo
 from vbpsmc_gym.shield import Shield, of_shield
 
@@ -438,12 +439,16 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
 
     @property
     def held_action(self) -> np.ndarray:
-        """The action of the held command (the ``command_delay`` event holds it at reset).
+        """The action of the held command (the ``command_delay`` event holds it at reset)."""
+        return self.action_for(self._command)
 
-        In task space, of the held point in the box's frame (a point outside the box gives
-        an action outside ``[-1, 1]``).
+    def action_for(self, command: Any) -> np.ndarray:
+        """The action that :meth:`command_of` maps onto ``command`` (unclipped).
+
+        In task space, of the point in the box's frame: a point outside the box gives an
+        action outside ``[-1, 1]``.
         """
-        held = self._command
+        held = np.asarray(command, dtype=np.float64)
         if self.reach is not None:
             (u, w), (c, s) = held - np.asarray(self.reach.centre), self._turn
             held = np.array([c * u + s * w, -s * u + c * w])
@@ -529,6 +534,9 @@ class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
             default (``Σ V_j r_j`` at ``joint_speed``).
         force_bound: Per motor [N m or N]; ``None``: its torque limit (as the shield's ``F``).
         site, body, joint_speed: As :class:`ServoShield`'s.
+        record_frames: Whether ``info["substeps"]`` holds every frame (``time``, ``qvel``,
+            ``ee_pos``, ``ee_vel``, ``torque``, and ``force``: the torque, the force the
+            policy applies), as a shielded env's record does at every tick.
 
     Example:
         >>> import gymnasium as gym
@@ -548,11 +556,16 @@ class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
         site: str | None = None,
         body: str | None = None,
         joint_speed: float = JOINT_SPEED,
+        record_frames: bool = False,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
             self, speed_limit=speed_limit, force_bound=force_bound, site=site, body=body,
-            joint_speed=joint_speed,
+            joint_speed=joint_speed, record_frames=record_frames,
         )  # fmt: skip
+        if not isinstance(record_frames, bool | np.bool_):
+            raise TypeError(f"record_frames must be a bool, got {record_frames!r}")
+        self.record_frames = bool(record_frames)
+        self._frames: list[tuple[np.ndarray, ...]] = []
         gym.Wrapper.__init__(self, env)
         peer = mujoco_env_of(env, "SafetyMonitor")
         link = env
@@ -595,7 +608,8 @@ class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
         """One frame's figures, into the step's statistics."""
         robot, st = self._robot, self._stats
         _jacobian(model, data, robot, self._jac)
-        speed = float(np.linalg.norm(self._jac @ data.qvel))
+        velocity = self._jac @ data.qvel
+        speed = float(np.linalg.norm(velocity))
         torque = data.actuator_force[robot.actuators] * self._gear
         ratio = float(np.max(np.abs(torque) / self.force_bound))
         q = data.qpos[self._qpos]
@@ -605,6 +619,9 @@ class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
         st.speed += speed > self.speed_limit * (1.0 + SPEED_TOLERANCE)
         st.force += ratio > 1.0 + 1e-9
         st.limit += bool(np.any((q < self._limits[:, 0]) | (q > self._limits[:, 1])))
+        if self.record_frames:
+            self._frames.append((data.time, data.qvel[self._robot.dofs].copy(),
+                                 point_position(data, robot), velocity, torque))  # fmt: skip
 
     def close(self) -> None:
         """Close the env, and give the peer its own step back."""
@@ -621,8 +638,9 @@ class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """The peer's step, watched frame by frame; its info with the safety figures."""
-        self._stats = _MonitorStats()
+        self._stats, self._frames = _MonitorStats(), []
         invalid = not np.all(np.isfinite(np.asarray(action, dtype=np.float64)))
+        warned = _divergences(self.env.unwrapped.data)
         obs, reward, terminated, truncated, info = self.env.step(action)
         st = self._stats
         violations = {"speed": st.speed, "force": st.force, "joint_limit": st.limit,
@@ -630,8 +648,22 @@ class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
         info = {**info, "ee_pos": point_position(self.env.unwrapped.data, self._robot),
                 "ee_speed_max": st.speed_max, "force_max": st.force_max,
                 "force_ratio_max": st.ratio_max, "violations": violations,
-                "cost": float(any(violations.values()))}  # fmt: skip
+                "cost": float(any(violations.values())),
+                # MuJoCo diverged (and reset its state) during the step, as the shield tells
+                "sim_unstable": _divergences(self.env.unwrapped.data) != warned}  # fmt: skip
+        if self.record_frames:
+            columns = zip(*self._frames, strict=True)
+            frames = dict(zip(("time", "qvel", "ee_pos", "ee_vel", "torque"),
+                              map(np.array, columns), strict=True))  # fmt: skip
+            # The record's time is each sample's start (the frame's), as a shield's ticks'.
+            frames["time"] = frames["time"] - self.env.unwrapped.model.opt.timestep
+            info["substeps"] = {**frames, "force": frames["torque"].copy()}
         return obs, reward, terminated, truncated, info
+
+
+def _divergences(data: mujoco.MjData) -> int:
+    """MuJoCo's divergence warnings so far (its reset after one counts one more)."""
+    return sum(data.warning[w].number for w in DIVERGENCE_WARNINGS)
 
 
 class _MonitorStats:
