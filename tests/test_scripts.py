@@ -21,7 +21,7 @@ _BENCH_COLUMNS = {
                                        "servo_and_bookkeeping_us", "python_us"}),
     "baselines": ({"servo", "space"}, _TIMES | _RATIOS),
     "generator": ({"servo"}, {"plan_per_step_us", "plan_per_tick_us"}),
-    "peers": ({"env_id"}, _TIMES | _RATIOS),
+    "peers": ({"env_id"}, _TIMES | _RATIOS | {"peer_step_us", "peer_ratio"}),
     "no_timers": ({"servo", "space"}, _TIMES | _RATIOS),
     "no_timers_skip_parked": ({"servo", "space"}, _TIMES | _RATIOS | {"physics_saved"}),
 }  # fmt: skip

@@ -333,9 +333,30 @@ def measure_peer(env_id: str, steps: int, repeats: int) -> dict[str, float]:
         for _ in range(n):
             mujoco.mj_step(model, data, nstep=nsub)
 
+    # The peer's own step, unshielded, on the same re-timed model: what its observation,
+    # reward and Gymnasium's step cost without any servo.
+    from vbpsmc_gym.servo_shield import TICK
+
+    own = gym.make(_PEERS[env_id]).unwrapped
+    own.model.opt.timestep, own.model.opt.integrator = TICK, model.opt.integrator
+    own.frame_skip = nsub
+    own.reset(seed=0)
+    torques = np.clip(actions, -1, 1)
+
+    def run_own(n: int) -> None:
+        for i in range(n):
+            own.step(torques[(i // 25) % 50])
+
     blocks = [lambda: run_env(steps), lambda: run_raw(steps),
-              replay(model, state[None], np.concatenate(controls)[None])]  # fmt: skip
-    return _row(*(t / steps for t in _interleaved(blocks, repeats)))
+              replay(model, state[None], np.concatenate(controls)[None]),
+              lambda: run_own(steps)]  # fmt: skip
+    t_env, t_raw, t_traj, t_own = (t / steps for t in _interleaved(blocks, repeats))
+    return {**_row(t_env, t_raw, t_traj), "peer_step_us": t_own * 1e6,
+            "peer_ratio": t_own / t_raw}  # fmt: skip
+
+
+#: The Gymnasium env behind each shielded id.
+_PEERS = {"VBPSMCReacher-v0": "Reacher-v5", "VBPSMCPusher-v0": "Pusher-v5"}
 
 
 def measure_breakdown(servo: str, space: str, steps: int, repeats: int) -> dict[str, float]:
@@ -459,11 +480,16 @@ def main(argv: list[str] | None = None) -> None:
         )
     if args.peers:
         print(f"\n{'env':18} {'env.step':>9} {'mj_step xN':>10} {'ratio':>6} {'same traj.':>10}"
-              f" {'ratio':>6}  (ServoShield, VB-PSMC, joint space; N = dt/0.001)")  # fmt: skip
+              f" {'ratio':>6} {'peer.step':>9} {'ratio':>6}  (ServoShield, VB-PSMC, joint space;"
+              " N = dt/0.001)")  # fmt: skip
     for env_id in args.peers:
         r = measure_peer(env_id, args.steps, args.repeats)
         rows.append({"table": "peers", "env_id": env_id, **r})
-        print(f"{env_id:18} {_ratio_cells(r, raw_width=8)}")
+        print(f"{env_id:18} {_ratio_cells(r, raw_width=8)} {r['peer_step_us']:7.1f}us "
+              f"{r['peer_ratio']:6.2f}")  # fmt: skip
+    if args.peers:
+        print("peer.step: the Gymnasium env's own step, unshielded, re-timed alike (its "
+              "observation, reward and step without a servo); ratios to mj_step xN")  # fmt: skip
     print(f"\nWhere env.step goes beyond the physics:\n{'servo':8} {'space':6} {'env.step':>9} "
           f"{'compiled':>9} {'of which servo+bookkeeping':>26} {'Python':>7}")  # fmt: skip
     for space in args.spaces:

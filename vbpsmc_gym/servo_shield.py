@@ -368,7 +368,8 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
             low, high = self.reach.box()
             self._turn = (math.cos(self.reach.bearing), math.sin(self.reach.bearing))
         self._cmd_low, self._cmd_half = low, (high - low) / 2.0
-        self._map = (low.tolist(), self._cmd_half.tolist())  # for the step's Python arithmetic
+        # (low, half) per coordinate, for the step's Python arithmetic
+        self._map = tuple(zip(low.tolist(), self._cmd_half.tolist(), strict=True))
         self.action_space = spaces.Box(-1.0, 1.0, (len(joints),), np.float32)
         self._command = np.zeros(self.shield.n)
         self._robot = robot
@@ -415,8 +416,8 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         turned by the bearing about the base. Python's arithmetic on a list costs less than
         numpy's calls on a few numbers.
         """
-        clipped = [min(max(v, -1.0), 1.0) for v in values]
-        mapped = [lo + (v + 1.0) * h for v, lo, h in zip(clipped, *self._map, strict=True)]
+        mapped = [lo + (min(max(v, -1.0), 1.0) + 1.0) * h
+                  for v, (lo, h) in zip(values, self._map, strict=True)]  # fmt: skip
         if self.reach is None:
             return mapped
         (u, w), (x, y), (c, s) = mapped, self.reach.centre, self._turn
@@ -484,9 +485,11 @@ class ServoShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Recor
         values = a.tolist()
         invalid = not all(map(math.isfinite, values))
         if not invalid:
-            self._command[:] = self._mapped(values)
+            self._command[:] = command = self._mapped(values)
+        else:
+            command = self._command.tolist()
         peer = self.env.unwrapped
-        info = self.shield.step(self._command)
+        info = self.shield.hold(command)
         info["invalid_action"] = invalid
         info["violations"]["invalid_action"] = int(invalid)
         if invalid:

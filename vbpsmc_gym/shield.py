@@ -346,18 +346,29 @@ class Shield:
             RuntimeError: Before :meth:`reset`, or after a diverged step.
             ValueError: For a command of another shape, or one that is not finite.
         """
-        if self._needs_reset:
-            raise RuntimeError("call reset() before step()")
-        self.check_timestep()
         cmd = np.asarray(command)
         if cmd.dtype.kind not in "fiu":
             raise TypeError(f"command must hold real numbers, got dtype {cmd.dtype}")
         cmd = cmd.astype(np.float64)
         if cmd.shape != (self.n,):
             raise ValueError(f"command must have shape ({self.n},), got {cmd.shape}")
-        if not all(map(math.isfinite, cmd.tolist())):  # a few numbers: cheaper than numpy's
+        values = cmd.tolist()
+        if not all(map(math.isfinite, values)):  # a few numbers: cheaper than numpy's
             raise ValueError(f"command must be finite, got {cmd!r}")
-        self._command[:] = cmd
+        return self.hold(values)
+
+    def hold(self, command: Sequence[float]) -> dict[str, Any]:
+        """:meth:`step` on a command already checked: ``n`` finite numbers (a list is cheapest).
+
+        For a task on top of the shield that checks its own input (``ServoShield``).
+
+        Raises:
+            RuntimeError: Before :meth:`reset`, or after a diverged step.
+        """
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        self.check_timestep()
+        self._command[:] = command
         if self._sensor_noise > 0.0:
             self.noise[:] = self.rng.normal(0.0, self._sensor_noise, self.noise.shape)
         t0 = self.data.time
@@ -488,7 +499,10 @@ class Shield:
 
     def _warning_count(self, ids: Sequence[int] = DIVERGENCE_WARNINGS) -> int:
         """How often MuJoCo has raised the warnings ``ids`` (default: the divergence ones)."""
-        number = self._data.warning.number.tolist()  # the current data's, bound or not yet
+        data = self._data  # the current data's, bound or not yet
+        if self._warned[0] is not data:  # (making the view costs more than reading it)
+            self._warned = (data, data.warning.number)
+        number = self._warned[1].tolist()
         return sum(number[w] for w in ids)
 
     # ------------------------------------------------------------------ the fault hooks
@@ -634,7 +648,7 @@ class Shield:
         self._bind()
 
     # What points into MjData's memory or holds addresses: derived anew, never pickled.
-    _DERIVED = ("_ctx", "_held", "_bound", "_decided_for", "_opt", "_task", "_ref")
+    _DERIVED = ("_ctx", "_held", "_bound", "_decided_for", "_opt", "_task", "_ref", "_warned")
 
     def _attach(self) -> None:
         """A fresh context row and views (at creation and unpickling); bound at first use."""
@@ -646,6 +660,7 @@ class Shield:
         self._task = None
         # A reference generator's ticks of the coming step (otg_pid), planned before them.
         self._ref = np.zeros((self.n_substeps, len(REF), self.n))
+        self._warned: tuple[Any, Any] = (None, None)  # a data and its warnings' counts
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: everything but the addresses (a task re-attaches)."""
