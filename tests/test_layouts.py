@@ -53,7 +53,16 @@ def test_an_unknown_law_id_raises_instead_of_running_another_law() -> None:
     st, out = np.zeros((1, 4, 2)), np.zeros((1, 4, 2))
     with pytest.raises(ValueError, match="unknown servo law id"):
         step_rows(
-            -1, 0, False, prm, st, np.ones((1, 2)), np.zeros((1, 2)), out, np.zeros((1, 3, 2))
+            -1,
+            0,
+            False,
+            prm,
+            st,
+            np.ones((1, 2)),
+            np.zeros((1, 2)),
+            out,
+            np.zeros((1, 3, 2)),
+            np.zeros((1, 2, 2)),
         )
 
 

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from vbpsmc_gym.servos import SERVOS, make_servo
+from vbpsmc_gym.servos.vbpsmc_strict import inverse_inertia_of
 from vbpsmc_gym.shield import Shield
 
 ROBOT = """
@@ -85,6 +86,10 @@ def commands(space: str, shield: Shield) -> list[np.ndarray]:
 def test_the_loop_equals_an_independent_replay(servo: str, space: str) -> None:
     # A copy of MjData is stepped with the recorded torques; on its state the standalone servo
     # must give the recorded forces, and MuJoCo's Jacobian the recorded torques.
+    if SERVOS[servo].needs_inertia and space == "joint":
+        with pytest.raises(ValueError, match="space='task'"):
+            make(servo, space)
+        return
     shield = make(servo, space)
     m, twin = shield.model, copy.copy(shield.data)
     ref = make_servo(servo, **gains(servo, space), T=0.001)
@@ -97,6 +102,9 @@ def test_the_loop_equals_an_independent_replay(servo: str, space: str) -> None:
         sub = shield.step(command)["substeps"]
         for k in range(len(sub["time"])):
             p = twin.qpos.copy() if space == "joint" else twin.site_xpos[shield.site_id].copy()
+            if ref.needs_inertia:  # the model's at the twin's state, as the loop's
+                mujoco.mj_jacSite(m, twin, jac, None, shield.site_id)
+                ref.inverse_inertia = inverse_inertia_of(m, twin, jac)
             f = ref.step(command, p)
             peak = max(peak, float(np.max(np.abs(f))))
             if space == "joint":
@@ -108,7 +116,10 @@ def test_the_loop_equals_an_independent_replay(servo: str, space: str) -> None:
                 tau = jac.T @ sub["force"][k]
             control = np.clip(tau / gear, m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1])
             np.testing.assert_allclose(sub["torque"][k], control * gear, rtol=0, atol=1e-9)
-            np.testing.assert_array_equal(sub["proxy"][k], ref.proxy)
+            if ref.needs_inertia:  # its Λ⁻¹ summed in another order: the last bits differ
+                np.testing.assert_allclose(sub["proxy"][k], ref.proxy, rtol=0, atol=1e-14)
+            else:
+                np.testing.assert_array_equal(sub["proxy"][k], ref.proxy)
             twin.ctrl[:] = sub["torque"][k] / gear
             mujoco.mj_step2(m, twin)
             mujoco.mj_step1(m, twin)

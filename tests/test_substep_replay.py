@@ -30,6 +30,7 @@ from helpers import aggressive
 import vbpsmc_gym  # noqa: F401  (registers the env)
 from vbpsmc_gym.faults import PRESETS, SensorNoise, apply_faults
 from vbpsmc_gym.servos import SERVOS, Servo, make_servo
+from vbpsmc_gym.servos.vbpsmc_strict import inverse_inertia_of
 
 ENV_ID = "VBPSMCArm-v0"
 JOINTS = ("shoulder", "elbow")
@@ -67,6 +68,11 @@ class Replay:
         """The site's x-y Jacobian over the two joints, from MuJoCo (``mj_jacSite``)."""
         mujoco.mj_jacSite(self.model, self.data, self._jacp, None, self.site)
         return self._jacp[:2][:, self.dofs]
+
+    def inverse_inertia(self) -> np.ndarray:
+        """``J M⁻¹ Jᵀ`` of the site's x-y at the replay's state (``vbpsmc_strict``)."""
+        mujoco.mj_jacSite(self.model, self.data, self._jacp, None, self.site)
+        return inverse_inertia_of(self.model, self.data, self._jacp[:2])
 
     def true_position(self) -> np.ndarray:
         """``p`` without noise: the joint angles, or the end effector's x-y [m]."""
@@ -107,6 +113,10 @@ def standalone(base: Any, name: str, p0: np.ndarray) -> Servo:
 @pytest.mark.parametrize("space", ["task", "joint"])
 @pytest.mark.parametrize("servo", list(SERVOS))  # every registered law
 def test_standalone_servo_replays_the_recorded_forces(servo: str, space: str) -> None:
+    if SERVOS[servo].needs_inertia and space == "joint":
+        with pytest.raises(ValueError, match="space='task'"):
+            gym.make(ENV_ID, servo=servo, space=space)
+        return
     env = apply_faults(gym.make(ENV_ID, servo=servo, space=space, record_substeps=True), PRESET)
     env.reset(seed=4)
     base = env.unwrapped
@@ -133,6 +143,8 @@ def test_standalone_servo_replays_the_recorded_forces(servo: str, space: str) ->
         power = 0.0 if info["faults"]["power_loss"] else 1.0
         got: dict[str, list[np.ndarray]] = {"force": [], "proxy": [], "torque": []}
         for k in range(len(rec["force"])):
+            if replayed.needs_inertia:  # the model's, at the replay's state (as the env's)
+                replayed.inverse_inertia = frozen.inverse_inertia = replay.inverse_inertia()
             f = replayed.step(rec["command"][k], replay.measured(noise[k]))
             got["force"].append(f)
             got["proxy"].append(replayed.proxy)

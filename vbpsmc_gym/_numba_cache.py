@@ -38,6 +38,7 @@ KERNEL_SOURCES = (
     "servos/pid_sat.py",
     "servos/cascade.py",
     "servos/otg_pid.py",
+    "servos/vbpsmc_strict.py",
     "servos/kernels.py",
     "envs/_mjcall.py",
     "envs/_kernels.py",

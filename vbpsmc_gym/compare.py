@@ -49,10 +49,10 @@ PAPER_SERVOS = ("pid", "psmc", "vbpsmc")
 UNSHIELDED = "none"
 LABELS = {"pid": "PID", "psmc": "PSMC", "vbpsmc": "VB-PSMC", "pid_sat": "PID+sat",
           "slew_pid": "slew PID", "cascade": "cascade", "otg_pid": "Ruckig+PID",
-          UNSHIELDED: "no shield"}  # fmt: skip
+          "vbpsmc_strict": "VB-PSMC strict", UNSHIELDED: "no shield"}  # fmt: skip
 COLOURS = {"pid": "tab:red", "psmc": "tab:orange", "vbpsmc": "tab:blue", "pid_sat": "tab:purple",
            "slew_pid": "tab:green", "cascade": "tab:brown", "otg_pid": "tab:olive",
-           UNSHIELDED: "black"}  # fmt: skip
+           "vbpsmc_strict": "navy", UNSHIELDED: "black"}  # fmt: skip
 ARM = "VBPSMCArm-v0"
 
 
@@ -596,11 +596,13 @@ def _claims(
     force_bound: np.ndarray,
     space: str = "task",
     rows: Sequence[dict[str, Any]] = (),
+    speed_limit: float | None = None,
 ) -> list[str]:
     """The paper's claims that can be checked on this fault, with the measured verdict.
 
     ``force_bound``: the env's bound per coordinate (``env.unwrapped.force_bound``); ``rows``:
-    the episodes (``episodes.csv``), for the baselines' paired comparison with VB-PSMC.
+    the episodes (``episodes.csv``), for the baselines' paired comparison with VB-PSMC and
+    ``vbpsmc_strict``'s worst episode against ``speed_limit``.
     """
     out = []
     unit = units(space)["max_servo_force"]
@@ -686,7 +688,37 @@ def _claims(
                 else "."
             )
         )
+    if speed_limit is not None and {"vbpsmc", "vbpsmc_strict"} <= set(g):
+        out.append(_strict_claim(fault, rows, speed_limit))
     return out + _baseline_claims(fault, rows, list(g), space)
+
+
+def _strict_claim(fault: str, rows: Sequence[dict[str, Any]], speed_limit: float) -> str:
+    """``vbpsmc_strict`` against VB-PSMC: the worst episode's speed, and what it costs."""
+    by = {s: [r for r in rows if r["servo"] == s and r["fault"] == fault]
+          for s in ("vbpsmc", "vbpsmc_strict")}  # fmt: skip
+
+    def worst(s: str, key: str) -> float:
+        values = [float(r[key]) for r in by[s] if math.isfinite(float(r[key]))]
+        return max(values) if values else math.nan
+
+    def total(s: str, key: str) -> float:
+        return sum(float(r[key]) for r in by[s])
+
+    peak = {s: worst(s, "max_ee_speed") / speed_limit for s in by}
+    held = peak["vbpsmc_strict"] <= 1.001
+    return (
+        f"VB-PSMC strict (beyond the paper: its speed bound acts on the arm): the fastest "
+        f"episode peaks at {peak['vbpsmc_strict']:.4f} × the speed limit (VB-PSMC "
+        f"{peak['vbpsmc']:.4f} ×), "
+        + ("within it" if held else "ABOVE it")
+        + f"; time over the limit {total('vbpsmc_strict', 'time_over_speed_limit'):.3f} s in "
+        f"all (VB-PSMC {total('vbpsmc', 'time_over_speed_limit'):.3f} s); worst overshoot "
+        f"{worst('vbpsmc_strict', 'overshoot_mm'):.3f} mm (VB-PSMC "
+        f"{worst('vbpsmc', 'overshoot_mm'):.3f} mm); successes "
+        f"{total('vbpsmc_strict', 'success'):.0f} (VB-PSMC {total('vbpsmc', 'success'):.0f}) "
+        f"of {len(by['vbpsmc_strict'])}."
+    )
 
 
 def report(
@@ -718,7 +750,7 @@ def report(
     ]
     for fault in faults:
         g = _by(summary, fault)
-        claims = _claims(fault, g, force_bound, args.space, rows)
+        claims = _claims(fault, g, force_bound, args.space, rows, args.speed_limit)
         lines += [f"**{fault}.** " + " ".join(claims), ""]
     return "\n".join(lines)
 

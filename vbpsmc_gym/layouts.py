@@ -7,7 +7,7 @@ so a name costs no more than a literal). Like MJX's ``mjx.Data``, a layout is a 
 named fields; unlike it, the fields are offsets into one flat array, which is what numba's
 one-argument step needs.
 
-* :data:`PARAM`, :data:`STATE`, :data:`OUT`: the rows of a servo's ``params`` ``(7, n)``,
+* :data:`PARAM`, :data:`STATE`, :data:`OUT`: the rows of a servo's ``params`` ``(10, n)``,
   ``state`` and ``out`` ``(m, 4, n)`` arrays (:mod:`vbpsmc_gym.servos.base`); :data:`REF`:
   those of a reference generator's state (``otg_pid``);
 * :data:`STATS`: the per-step statistics that ``info`` is made of;
@@ -51,12 +51,15 @@ def offsets(fields: Sequence[tuple[str, int]]) -> tuple[dict[str, slice], int]:
 #: The compiled servo laws by name, and their ids (``Servo.law``). The registry
 #: :data:`vbpsmc_gym.servos.SERVOS` has these names, in this order; the compiled dispatch
 #: (:func:`vbpsmc_gym.servos.kernels.tick`) raises for any other id.
-LAW = rows("Laws", ("pid", "psmc", "vbpsmc", "pid_sat", "slew_pid", "cascade", "otg_pid"))
+LAW = rows("Laws", ("pid", "psmc", "vbpsmc", "pid_sat", "slew_pid", "cascade", "otg_pid",
+                   "vbpsmc_strict"))  # fmt: skip
 #: The law id of a servo whose tick is a compiled function of its own (``Servo.kernel``, made
 #: by :func:`vbpsmc_gym.servos.compiled_law`), which the loop calls through its address.
 EXTERNAL_LAW = len(LAW)
-#: Rows of a servo's parameter matrix: the paper's gains per coordinate (``inf``: no bound).
-PARAM = rows("ParamRows", ("K", "B", "L", "T", "F", "H", "V"))
+#: Rows of a servo's parameter matrix: the paper's gains per coordinate (``inf``: no bound),
+#: then ``vbpsmc_strict``'s speed barrier (its time constant, and the inertia model: a
+#: standalone mass and the model's scale; other laws: ``inf``, unread).
+PARAM = rows("ParamRows", ("K", "B", "L", "T", "F", "H", "V", "tau_v", "mass", "model_scale"))
 #: Rows of a servo's state: ``a(k-1)``, ``∇a(k-1)``, ``p(k-1)``, ``p_d(k-1)``.
 STATE = rows("StateRows", ("a", "da", "p_prev", "pd_prev"))
 #: Rows of a servo's outputs at the last tick: ``f(k)``, ``u*(k)``, ``f*(k)``, ``u(k)``.
@@ -162,6 +165,9 @@ OBS = namedtuple("Observation", OBS_SLICES)(*(s.start for s in OBS_SLICES.values
 #: ``constraint_bit``/``constraint_own``, int32), ``cons``: whether the step switches the
 #: constraint stage too, and ``begun``: whether the step's
 #: :func:`~vbpsmc_gym.envs._kernels.begin` has run already (before the plan of ``ref``).
+#: ``inertia``: whether the law reads the task-space inverse inertia at every tick
+#: (``vbpsmc_strict``), which the tick computes into ``minv`` ``(n, n)`` with MuJoCo's
+#: ``mj_solveM`` (``fn_solve``) on the scratch ``solve`` ``(2 dims, nv)``.
 LOOP_FIELDS = (
     "fn_step1", "fn_step2", "model", "data", "n_sub", "law", "law_fn", "axis", "joint_space",
     "record", "noisy", "has_task", "site", "sensor_adr", "warnings0", "params", "state", "out",
@@ -169,7 +175,7 @@ LOOP_FIELDS = (
     "rec", "rec_cols", "noise", "sensor", "warn", "warn_ids", "goal", "action", "act_in",
     "obs_low", "obs_high", "obs", "proxy", "counts", "flags", "mocap", "home", "limits",
     "ref", "ctrl_sq", "contact_bit", "contact_own", "cons", "constraint_bit", "constraint_own",
-    "begun",
+    "begun", "inertia", "fn_solve", "minv", "solve",
 )  # fmt: skip
 #: The loop's arrays, scalars and switches by name, as the compiled kernels receive them.
 Loop = namedtuple("Loop", LOOP_FIELDS)

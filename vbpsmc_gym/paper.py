@@ -70,9 +70,14 @@ def _servo(V: float, pid: bool = False) -> tuple[str, dict[str, float]]:
     return "vbpsmc", {"V": V}
 
 
-def run_commands(label: str, V: float, commands: np.ndarray, pid: bool = False) -> Run:
-    """Drive the env's arm with one command per 1 ms tick, starting at rest at the first one."""
-    servo, params = _servo(V, pid)
+def run_commands(
+    label: str, V: float, commands: np.ndarray, pid: bool = False, servo: str | None = None
+) -> Run:
+    """Drive the env's arm with one command per 1 ms tick, starting at rest at the first one.
+
+    ``servo``: a law of ``V`` other than the paper's (``vbpsmc_strict``), at ``V``.
+    """
+    servo, params = _servo(V, pid) if servo is None else (servo, {"V": V})
     env = VBPSMCArmEnv(
         servo=servo,
         servo_params=params,

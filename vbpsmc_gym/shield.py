@@ -261,7 +261,7 @@ class Shield:
                 then unchanged.
         """
         new = checked_servo(servo, servo_params, n=self.n, timestep=self.model.opt.timestep,
-                            defaults=self.defaults)  # fmt: skip
+                            defaults=self.defaults, joint_space=self.joint_space)  # fmt: skip
         arg = self._force_bound_arg if force_bound is None else force_bound
         bound = self._checked_bound(new, arg)
         self.servo, self.force_bound = new, bound
@@ -648,7 +648,8 @@ class Shield:
         self._bind()
 
     # What points into MjData's memory or holds addresses: derived anew, never pickled.
-    _DERIVED = ("_ctx", "_held", "_bound", "_decided_for", "_opt", "_task", "_ref", "_warned")
+    _DERIVED = ("_ctx", "_held", "_bound", "_decided_for", "_opt", "_task", "_ref", "_warned",
+                "_minv", "_solve")  # fmt: skip
 
     def _attach(self) -> None:
         """A fresh context row and views (at creation and unpickling); bound at first use."""
@@ -660,6 +661,9 @@ class Shield:
         self._task = None
         # A reference generator's ticks of the coming step (otg_pid), planned before them.
         self._ref = np.zeros((self.n_substeps, len(REF), self.n))
+        # A law reading the inverse inertia (vbpsmc_strict): it, and mj_solveM's scratch.
+        self._minv = np.zeros((self.n, self.n))
+        self._solve = np.zeros((2 * self.dims, self._model.nv))
         self._warned: tuple[Any, Any] = (None, None)  # a data and its warnings' counts
 
     def __getstate__(self) -> dict[str, Any]:
@@ -709,6 +713,8 @@ class Shield:
         self.check_timestep()
         check_law(servo)  # also one assigned to .servo directly
         rec = self._rec if self.record_substeps else self._no_rec
+        if self._solve.shape[1] != model.nv:  # another model's (its scratch for mj_solveM)
+            self._solve = np.zeros((2 * self.dims, model.nv))
         arrays, values = kern.loop_columns(model, data, servo)
         if self.body_point:  # the loop reads "the site" from the bodies' positions
             arrays["xpos"], values["n_site"] = data.xpos, model.nbody
@@ -717,7 +723,7 @@ class Shield:
             "stats": self.stats, "jac": self._jac, "rec": rec, "rec_cols": self._rec_cols,
             "noise": self.noise, "warn_ids": self._warn_ids, "proxy": self.proxy,
             "counts": self.counts, "limits": self.limits, "ref": self._ref,
-            "ctrl_sq": self.ctrl_sq,
+            "ctrl_sq": self.ctrl_sq, "minv": self._minv, "solve": self._solve,
         })  # fmt: skip
         values.update({
             "n_sub": self.n_substeps, "joint_space": self.joint_space,
@@ -726,6 +732,7 @@ class Shield:
             "warnings0": self._warnings0, "n": self.n, "nj": self.index.shape[1],
             "dims": self.dims, "cfg_width": self.cfg.shape[1], "n_rec": rec.shape[0],
             "n_col": rec.shape[1], "n_warn_ids": len(self._warn_ids),
+            "inertia": servo.needs_inertia, "fn_solve": _mjcall.SOLVEM,
         })  # fmt: skip
         if self._task is None:
             arrays.update(_no_task(self.n))
@@ -759,6 +766,7 @@ def checked_servo(
     n: int,
     timestep: float,
     defaults: Callable[[str], Mapping[str, Any]] | None = None,
+    joint_space: bool = False,
 ) -> Servo:
     """A new servo from a name or an instance, checked for a loop of ``n`` coordinates.
 
@@ -771,14 +779,23 @@ def checked_servo(
         n: The loop's coordinates (gains for another number are refused).
         timestep: The model's timestep: the servo's ``T`` (by default, and checked).
         defaults: The gains a name starts from (a task's choice for its robot).
+        joint_space: Whether the loop servos joints (a law of a point's speed is refused).
 
     Raises:
         TypeError: If ``servo_params`` is not a mapping.
         ValueError: For an unknown name or parameter (listing the valid ones), invalid gains,
-            a ``T`` other than ``timestep``, or gains for another number of coordinates.
+            a ``T`` other than ``timestep``, gains for another number of coordinates, or a law
+            that needs the task-space inertia (``vbpsmc_strict``) in joint space.
     """
     if servo_params is not None and not isinstance(servo_params, Mapping):
         raise TypeError(f"servo_params must be a dict or None, got {servo_params!r}")
+    law = SERVOS.get(servo) if isinstance(servo, str) else type(servo)
+    if joint_space and getattr(law, "needs_inertia", False):  # (before its gains are checked)
+        raise ValueError(
+            f"{law.__name__} bounds the speed of a point in task space, from the task-space "
+            "inertia; in joint space per-joint bounds would couple through M⁻¹ (a QP per "
+            "tick), which it does not solve: use space='task'"
+        )
     params = dict(servo_params or {})
     if isinstance(servo, str):
         if servo not in SERVOS:

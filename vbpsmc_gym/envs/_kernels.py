@@ -31,7 +31,7 @@ from numba.extending import intrinsic
 
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.envs import _mjcall
-from vbpsmc_gym.envs._mjcall import call_model_data
+from vbpsmc_gym.envs._mjcall import call_model_data, call_solve_m
 from vbpsmc_gym.layouts import (
     CFG,
     CTX,
@@ -96,6 +96,32 @@ def ee_jacobian(lp):  # pragma: no cover - compiled
         jac[1, i] = az * rx - ax * rz
         if rows == 3:
             jac[2, i] = ax * ry - ay * rx
+
+
+@njit(cache=True, inline="always")
+def inverse_inertia(lp):  # pragma: no cover - compiled
+    """The task-space inverse inertia ``Λ⁻¹ = J M⁻¹ Jᵀ`` at the current state, into ``lp.minv``.
+
+    ``J``: the site's Jacobian in the servoed joints (``lp.jac``, from :func:`ee_jacobian`),
+    zero in the other dofs; ``M⁻¹ Jᵀ`` by MuJoCo's ``mj_solveM``, which uses the factorised
+    mass matrix of ``mj_step1`` (or ``mj_forward``) at this state.
+    """
+    jac, solve, index, minv = lp.jac, lp.solve, lp.index, lp.minv
+    dims, nv = jac.shape[0], solve.shape[1]
+    for a in range(2 * dims):
+        for c in range(nv):
+            solve[a, c] = 0.0
+    for a in range(dims):
+        for k in range(index.shape[1]):
+            solve[a, index[INDEX.dof, k]] = jac[a, k]
+    base = solve.ctypes.data  # rows 0..dims-1: Jᵀ's columns; dims..: M⁻¹ Jᵀ's
+    call_solve_m(lp.fn_solve, lp.model, lp.data, base + dims * nv * 8, base, dims)
+    for a in range(dims):
+        for b in range(dims):
+            total = 0.0
+            for k in range(index.shape[1]):
+                total += jac[a, k] * solve[dims + b, index[INDEX.dof, k]]
+            minv[a, b] = total
 
 
 @njit(cache=True, inline="always")
@@ -194,7 +220,9 @@ def tick(lp, i):  # pragma: no cover - compiled
             else:
                 for j in range(n):
                     p[j] += jacp[j, k] * dq
-    servo_tick(lp.law, lp.law_fn, lp.axis, lp.params, st, lp.cmd, p, out, lp.ref[i])
+    if lp.inertia:
+        inverse_inertia(lp)
+    servo_tick(lp.law, lp.law_fn, lp.axis, lp.params, st, lp.cmd, p, out, lp.ref[i], lp.minv)
     power = cfg[CFG.power, 0]
     for k in range(nj):
         if lp.joint_space:
@@ -483,6 +511,10 @@ def loop_of(c):  # pragma: no cover - compiled
         constraint_bit=np.int32(c[CTX.constraint_bit]),
         constraint_own=np.int32(c[CTX.constraint_own]),
         begun=c[CTX.begun] != 0,
+        inertia=c[CTX.inertia] != 0,
+        fn_solve=c[CTX.fn_solve],
+        minv=carray(_f64_ptr(c[CTX.minv]), (n, n)),
+        solve=carray(_f64_ptr(c[CTX.solve]), (2 * c[CTX.dims], c[CTX.n_v])),
     )
 
 

@@ -46,6 +46,7 @@ def function_address(name: str) -> int:
 
 STEP1 = function_address("mj_step1")
 STEP2 = function_address("mj_step2")
+SOLVEM = function_address("mj_solveM")
 
 # MuJoCo's global timer callback. MuJoCo calls it around every stage of mj_step (about 30
 # times per step) to fill mjData.timer; the Python bindings install one that reads the clock.
@@ -139,6 +140,31 @@ def call_model_data(typingctx, fn, m, d):  # pragma: no cover - compiled
         fnty = ir.FunctionType(ir.VoidType(), [ptr, ptr])
         callee = builder.inttoptr(fn_addr, fnty.as_pointer())
         builder.call(callee, [builder.inttoptr(m_addr, ptr), builder.inttoptr(d_addr, ptr)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def call_solve_m(typingctx, fn, m, d, x, y, n):  # pragma: no cover - compiled
+    """Call ``void mj_solveM(const mjModel* m, mjData* d, mjtNum* x, const mjtNum* y, int n)``.
+
+    Every argument an int64: the function's, the structs' and the arrays' addresses, and the
+    number of right-hand sides (``x = M⁻¹ y`` for ``n`` rows of ``nv``).
+    """
+    sig = types.void(types.int64, types.int64, types.int64, types.int64, types.int64,
+                     types.int64)  # fmt: skip
+
+    def codegen(context, builder, signature, args):
+        fn_addr, m_addr, d_addr, x_addr, y_addr, count = args
+        ptr = ir.IntType(8).as_pointer()
+        dbl = ir.DoubleType().as_pointer()
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [ptr, ptr, dbl, dbl, i32])
+        callee = builder.inttoptr(fn_addr, fnty.as_pointer())
+        builder.call(callee, [builder.inttoptr(m_addr, ptr), builder.inttoptr(d_addr, ptr),
+                              builder.inttoptr(x_addr, dbl), builder.inttoptr(y_addr, dbl),
+                              builder.trunc(count, i32)])  # fmt: skip
         return context.get_dummy_value()
 
     return sig, codegen

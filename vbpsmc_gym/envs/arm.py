@@ -659,7 +659,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     def _new_servo(self, servo: str | Servo, servo_params: Any, timestep: float) -> Servo:
         """A servo for the arm from a name (the env's defaults) or an instance, checked."""
         return checked_servo(servo, servo_params, n=2, timestep=timestep,
-                             defaults=self.default_servo_params)  # fmt: skip
+                             defaults=self.default_servo_params,
+                             joint_space=self.space == "joint")  # fmt: skip
 
     def _force_bound_for(self, servo: Servo) -> Any:
         """The force bound of ``servo``: the ``force_bound`` argument, else its ``F``.

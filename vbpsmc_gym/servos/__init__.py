@@ -28,6 +28,7 @@ from vbpsmc_gym.servos.base import (
     Servo,
     SlewPIDConfig,
     VBPSMCConfig,
+    VBPSMCStrictConfig,
     otg_limits,
 )
 from vbpsmc_gym.servos.cascade import Cascade
@@ -38,11 +39,12 @@ from vbpsmc_gym.servos.pid_sat import PIDSat, SlewPID
 from vbpsmc_gym.servos.psmc import PSMC
 from vbpsmc_gym.servos.sat import sat
 from vbpsmc_gym.servos.vbpsmc import VBPSMC
+from vbpsmc_gym.servos.vbpsmc_strict import VBPSMCStrict
 
 #: The servo laws by name; each built-in one's compiled law id is its name's in :data:`LAW`
 #: (:func:`register_servo` adds others).
 SERVOS: dict[str, type[Servo]] = {
-    cls.name: cls for cls in (PID, PSMC, VBPSMC, PIDSat, SlewPID, Cascade, OTGPID)
+    cls.name: cls for cls in (PID, PSMC, VBPSMC, PIDSat, SlewPID, Cascade, OTGPID, VBPSMCStrict)
 }
 if any(getattr(LAW, name, None) != cls.law for name, cls in SERVOS.items()):  # pragma: no cover
     raise ImportError("vbpsmc_gym.servos.SERVOS and vbpsmc_gym.layouts.LAW disagree")
@@ -122,6 +124,8 @@ __all__ = [
     "SlewPID",
     "SlewPIDConfig",
     "VBPSMCConfig",
+    "VBPSMCStrict",
+    "VBPSMCStrictConfig",
     "check_law",
     "compiled_law",
     "make_servo",

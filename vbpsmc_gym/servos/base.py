@@ -3,8 +3,8 @@
 Every servo keeps its state in three small arrays so that the same compiled kernels serve one
 environment (``batch_shape == ()``) and a batch of them (``batch_shape == (N,)``):
 
-* ``params`` ``(7, n)``: ``K, B, L, T, F, H, V`` per coordinate (``inf`` where a law has no such
-  bound), rows :data:`~vbpsmc_gym.layouts.PARAM`;
+* ``params`` ``(10, n)``: ``K, B, L, T, F, H, V`` and ``vbpsmc_strict``'s three, per
+  coordinate (``inf`` where a law has no such bound), rows :data:`~vbpsmc_gym.layouts.PARAM`;
 * ``state`` ``(m, 4, n)``: ``a(k-1)``, ``∇a(k-1)``, ``p(k-1)``, ``p_d(k-1)``, rows
   :data:`~vbpsmc_gym.layouts.STATE`;
 * ``out`` ``(m, 4, n)``: the last tick's ``f(k)``, ``u*(k)``, ``f*(k)``, ``u(k)``, rows
@@ -110,7 +110,7 @@ class PIDConfig:
         return tuple(f.name for f in dataclasses.fields(cls))
 
     def matrix(self, n: int) -> np.ndarray:
-        """The ``(7, n)`` parameter matrix used by the kernels."""
+        """The ``(10, n)`` parameter matrix used by the kernels (rows ``PARAM``)."""
         if self.n is not None and self.n != n:
             raise ValueError(f"the gains are given for {self.n} coordinates, positions have {n}")
         prm = np.full((len(PARAM), n), np.inf)
@@ -147,6 +147,31 @@ class VBPSMCConfig(PSMCConfig):
     V: Gain = PAPER_GAINS["V"]
 
     _bounds: ClassVar[tuple[str, ...]] = ("F", "V")
+
+
+@dataclass(frozen=True)
+class VBPSMCStrictConfig(VBPSMCConfig):
+    """Gains of ``vbpsmc_strict``: VB-PSMC's plus the speed barrier's (task space, l2).
+
+    Attributes:
+        tau_v: Time constant of the speed barrier [s]: how fast the robot's speed may
+            approach ``V`` (the default: what held the arm's speed within ``V``).
+        mass: Isotropic inertia [kg] of the servo alone (``Servo.step``); in an env the
+            shield supplies the model's task-space inertia at every tick instead.
+        model_scale: Error of the inertia model, ``M̂ = model_scale · M`` [-] (1: the model).
+    """
+
+    tau_v: Gain = 0.004
+    mass: Gain = 1.0
+    model_scale: Gain = 1.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.norm != "l2":
+            raise ValueError(
+                "vbpsmc_strict bounds the Euclidean speed (norm='l2'); per-coordinate bounds "
+                f"would couple through the inertia, got norm={self.norm!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -231,6 +256,8 @@ class OTGPIDConfig(SlewPIDConfig):
 # A law without a reference generator: the reference the kernels are passed (and never read),
 # by shape.
 _NO_REFERENCE: dict[tuple[int, int, int], np.ndarray] = {}
+# A law that reads no inertia: the inverse inertia the kernels are passed (and never read).
+_NO_INERTIA: dict[tuple[int, int, int], np.ndarray] = {}
 
 
 class Servo:
@@ -389,8 +416,9 @@ class Servo:
 
         pd2, p2 = self._check(p_d, "p_d"), self._check(p, "p")
         ref = self._advance_reference(pd2)
+        minv = self._inertia_input(*pd2.shape)
         step_rows(self.law, self.kernel_address, self.axis_norm, self.params, self.state, pd2,
-                  p2, self.out, ref)  # fmt: skip
+                  p2, self.out, ref, minv)  # fmt: skip
         return self._view(self.out[:, OUT.f])
 
     def _advance_reference(self, pd: np.ndarray) -> np.ndarray:
@@ -399,6 +427,17 @@ class Servo:
         if shape not in _NO_REFERENCE:
             _NO_REFERENCE[shape] = np.zeros(shape)
         return _NO_REFERENCE[shape]
+
+    #: Whether the law reads the task-space inverse inertia at every tick (the shield then
+    #: computes it from the model; :meth:`_inertia_input` stands in for it alone).
+    needs_inertia: ClassVar[bool] = False
+
+    def _inertia_input(self, rows: int, n: int) -> np.ndarray:
+        """Every row's inverse inertia for :meth:`step` (none here: zeros, unread)."""
+        shape = (rows, n, n)
+        if shape not in _NO_INERTIA:
+            _NO_INERTIA[shape] = np.zeros(shape)
+        return _NO_INERTIA[shape]
 
     def plan(self, p_d: np.ndarray, out: np.ndarray) -> None:
         """A reference generator's next ticks (see :attr:`generates_reference`); none here.

@@ -24,9 +24,10 @@ from vbpsmc_gym.servos.pid import pid_tick
 from vbpsmc_gym.servos.pid_sat import pid_sat_tick, slew_pid_tick
 from vbpsmc_gym.servos.psmc import psmc_tick
 from vbpsmc_gym.servos.vbpsmc import vbpsmc_tick
+from vbpsmc_gym.servos.vbpsmc_strict import vbpsmc_strict_tick
 
 # The C signature of a law's kernel: int64 law(int64 axis, int64 n, double* params,
-# double* state, double* p_d, double* p, double* out), with params (7, n), state (4, n) and
+# double* state, double* p_d, double* p, double* out), with params (10, n), state (4, n) and
 # out (4, n) row-major (PARAM, STATE, OUT) and p_d, p of n numbers; it returns 0, or 1 where
 # the tick raised (a C function cannot raise: the dispatch raises instead).
 LAW_SIGNATURE = types.int64(types.int64, types.int64, *(types.CPointer(types.float64),) * 5)
@@ -60,13 +61,14 @@ def _call_law(typingctx, fn, axis, n, prm, st, pd, p, out):  # pragma: no cover 
 
 
 @njit(cache=True, inline="always")
-def tick(law, fn, axis, prm, st, pd, p, out, ref):  # pragma: no cover - compiled
+def tick(law, fn, axis, prm, st, pd, p, out, ref, minv):  # pragma: no cover - compiled
     """One tick of law ``law`` (:data:`~vbpsmc_gym.layouts.LAW`) for one vector.
 
     ``fn``: the address of an external law's kernel (``law`` = ``EXTERNAL_LAW``), else 0;
     ``ref``: the tick's reference from a generator (:data:`~vbpsmc_gym.layouts.REF`, made in
-    Python before the tick: ``otg_pid``; the other laws do not read it). Every array is
-    C-contiguous (the loop's, or rows of ``Servo``'s).
+    Python before the tick: ``otg_pid``; the other laws do not read it); ``minv``: the
+    task-space inverse inertia ``(n, n)`` at the tick (``vbpsmc_strict``; the others do not
+    read it). Every array is C-contiguous (the loop's, or rows of ``Servo``'s).
 
     Raises:
         ValueError: For a law id with no kernel (no fallback to another law), or an external
@@ -86,6 +88,8 @@ def tick(law, fn, axis, prm, st, pd, p, out, ref):  # pragma: no cover - compile
         cascade_tick(axis, prm, st, pd, p, out)
     elif law == LAW.otg_pid:
         otg_pid_tick(axis, prm, st, pd, p, out, ref)
+    elif law == LAW.vbpsmc_strict:
+        vbpsmc_strict_tick(prm, st, pd, p, out, minv)
     elif law == EXTERNAL_LAW and fn != 0:
         axis_flag = np.int64(1 if axis else 0)
         if _call_law(fn, axis_flag, np.int64(p.shape[0]), prm, st, pd, p, out) != 0:
@@ -95,20 +99,21 @@ def tick(law, fn, axis, prm, st, pd, p, out, ref):  # pragma: no cover - compile
 
 
 @njit(cache=True)
-def step_rows(law, fn, axis, prm, st, pd, p, out, ref):  # pragma: no cover - compiled
+def step_rows(law, fn, axis, prm, st, pd, p, out, ref, minv):  # pragma: no cover - compiled
     """One tick for every row of ``(m, n)`` inputs with ``(m, 4, n)`` state and outputs.
 
-    ``ref``: every row's reference of the tick ``(m, len(REF), n)`` (see :func:`tick`).
+    ``ref``: every row's reference of the tick ``(m, len(REF), n)``; ``minv``: every row's
+    inverse inertia ``(m, n, n)`` (see :func:`tick`).
     """
     for i in range(p.shape[0]):
-        tick(law, fn, axis, prm, st[i], pd[i], p[i], out[i], ref[i])
+        tick(law, fn, axis, prm, st[i], pd[i], p[i], out[i], ref[i], minv[i])
 
 
 def compiled_law(law_tick: Callable[..., None]) -> Any:
     """A servo law's kernel, from a numba ``@njit`` tick of the built-in laws' form.
 
     ``law_tick(axis, prm, st, pd, p, out)``: ``axis`` (bool) whether bounds act per
-    coordinate; ``prm`` the gains ``(7, n)`` (rows :data:`~vbpsmc_gym.layouts.PARAM`); ``st``
+    coordinate; ``prm`` the gains ``(10, n)`` (rows :data:`~vbpsmc_gym.layouts.PARAM`); ``st``
     the state ``(4, n)`` (:data:`~vbpsmc_gym.layouts.STATE`: it must leave ``p_prev`` and
     ``pd_prev`` at ``p`` and ``pd``); ``pd``, ``p`` the command and the measured position; it
     writes ``out`` ``(4, n)`` (:data:`~vbpsmc_gym.layouts.OUT`: ``f`` and the internal terms).
