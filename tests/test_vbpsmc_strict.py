@@ -14,7 +14,7 @@ from numba import njit
 
 import vbpsmc_gym  # noqa: F401  (registers the envs)
 from vbpsmc_gym import compare, paper, strict_study
-from vbpsmc_gym.layouts import OUT
+from vbpsmc_gym.layouts import OUT, PARAM
 from vbpsmc_gym.servos import SERVOS, VBPSMC, VBPSMCStrict, make_servo
 from vbpsmc_gym.servos.vbpsmc_strict import inverse_inertia_of, project
 
@@ -25,9 +25,11 @@ def _project(fs, n_hat, beta, F):
     m = fs.shape[0]
     rows = np.zeros((2, m))
     rows[0] = fs
+    prm = np.full((len(PARAM), m), np.inf)
+    prm[PARAM.F] = F
     n = np.zeros(3)
     n[:m] = n_hat
-    piece = project(rows, 0, 1, n[0], n[1], n[2], beta, F)
+    piece = project(rows, 0, 1, prm, n[0], n[1], n[2], beta)
     return rows[1].copy(), piece
 
 
@@ -72,8 +74,9 @@ def test_the_closed_form_projection_equals_the_dual_one(m: int) -> None:
             assert np.linalg.norm(f) == pytest.approx(F) and n @ f == pytest.approx(beta)
             continue
         np.testing.assert_allclose(f, expected, rtol=0, atol=1e-9 * max(1.0, F))
+        assert np.linalg.norm(f) <= F  # in floating point, as VB-PSMC's (28d)
         if piece != 4:
-            assert np.linalg.norm(f) <= F * (1 + 1e-12) and n @ f <= beta + 1e-9 * F
+            assert n @ f <= beta + 1e-9 * F
     assert pieces == {0, 1, 2, 3, 4}  # every case of the closed form was taken
 
 
@@ -84,7 +87,7 @@ def _random_inverse_inertia(rng: np.random.Generator, n: int) -> np.ndarray:
 
 def test_it_is_vbpsmc_tick_by_tick_wherever_its_half_space_does_not_cut() -> None:
     """From the same state, every tick: where the half-space leaves (28d)'s ``f`` alone, the
-    law's outputs are (28)'s; where it cuts, ``f`` is the projection and stays within F."""
+    law's outputs and state are (28)'s bit for bit; where it cuts, ``f`` stays within F."""
     rng = np.random.default_rng(0)
     strict, paper_law = VBPSMCStrict(V=0.25), VBPSMC(V=0.25)
     p = np.zeros(2)
@@ -99,14 +102,15 @@ def test_it_is_vbpsmc_tick_by_tick_wherever_its_half_space_does_not_cut() -> Non
         paper_law.state[...] = strict.state
         f28 = paper_law.step(command, p)
         f = strict.step(command, p)
-        np.testing.assert_allclose(strict.f_star, paper_law.f_star, rtol=1e-12, atol=1e-12)
-        assert np.linalg.norm(f) <= 80.0 * (1 + 1e-12)
-        if np.allclose(f, f28, rtol=1e-12, atol=1e-12):
+        np.testing.assert_array_equal(strict.f_star, paper_law.f_star)
+        np.testing.assert_array_equal(strict.u, paper_law.u)
+        assert np.linalg.norm(f) <= 80.0
+        if np.array_equal(f, f28):
             same += 1
-            np.testing.assert_allclose(strict.state, paper_law.state, rtol=1e-12, atol=1e-15)
-            np.testing.assert_allclose(strict.u, paper_law.u, rtol=1e-12, atol=1e-15)
+            np.testing.assert_array_equal(strict.state, paper_law.state)
         else:
             cut += 1
+            assert np.linalg.norm(f - strict.f_star) >= np.linalg.norm(f28 - strict.f_star)
     assert same > 500 and cut > 50, (same, cut)
 
 

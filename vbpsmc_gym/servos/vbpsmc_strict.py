@@ -42,31 +42,36 @@ from numba import njit
 import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.layouts import LAW, OUT, PARAM, STATE
 from vbpsmc_gym.servos.base import Servo, VBPSMCStrictConfig
+from vbpsmc_gym.servos.sat import scaled_sat
 
 
 @njit(cache=True, inline="always")
-def project(out, src, dst, n0, n1, n2, beta, F):  # pragma: no cover - compiled
+def project(out, src, dst, prm, n0, n1, n2, beta):  # pragma: no cover - compiled
     """Row ``src`` of ``out`` projected onto ``{‖f‖ <= F, nᵀ f <= beta}`` into row ``dst``.
 
-    ``n = (n0, n1, n2)`` a unit vector (its components past the rows' length 0); ``F`` may be
-    ``inf``. Rows are indexed in place (no array is made: the loop allocates none). Returns
-    the piece taken: 0 the row itself, 1 the ball's projection, 2 the half-space's, 3 the
-    sphere-plane intersection's, 4 the empty set's braking ``-F n``.
+    ``F = prm[PARAM.F, 0]`` (``inf``: no ball); ``n = (n0, n1, n2)`` a unit vector (its
+    components past the rows' length 0). The ball's projection is VB-PSMC's own (28d),
+    :func:`~vbpsmc_gym.servos.sat.scaled_sat`, bit for bit, and so is every result's norm
+    check: ``‖f‖ <= F`` holds in floating point. Rows are indexed in place (no array is made:
+    the loop allocates none). Returns the piece taken: 0 the row itself, 1 the ball's
+    projection, 2 the half-space's, 3 the sphere-plane intersection's, 4 the empty set's
+    braking ``-F n``.
     """
     m = out.shape[1]
+    F = prm[PARAM.F, 0]
     x0 = out[src, 0]
     x1 = out[src, 1] if m > 1 else 0.0
     x2 = out[src, 2] if m > 2 else 0.0
     norm = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    scaled_sat(out, src, prm, PARAM.F, False, out, dst)  # the ball's projection, (28d)
+    y0 = out[dst, 0]
+    y1 = out[dst, 1] if m > 1 else 0.0
+    y2 = out[dst, 2] if m > 2 else 0.0
+    if n0 * y0 + n1 * y1 + n2 * y2 <= beta:
+        return 1 if norm > F else 0
     along = n0 * x0 + n1 * x1 + n2 * x2
-    piece = 0
-    if norm <= F and along <= beta:
-        y0, y1, y2 = x0, x1, x2
-    elif beta < -F:
+    if beta < -F:
         y0, y1, y2, piece = -F * n0, -F * n1, -F * n2, 4
-    elif norm > F and along * (F / norm) <= beta:
-        s = F / norm
-        y0, y1, y2, piece = x0 * s, x1 * s, x2 * s, 1
     else:
         d = along - beta
         y0, y1, y2, piece = x0 - d * n0, x1 - d * n1, x2 - d * n2, 2
@@ -82,6 +87,11 @@ def project(out, src, dst, n0, n1, n2, beta, F):  # pragma: no cover - compiled
             y1 = beta * n1 + r * t1 / across
             y2 = beta * n2 + r * t2 / across
             piece = 3
+    # On (or at) the sphere: a few ulps inside it, so that ‖f‖ <= F however it is computed.
+    ny = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+    if ny > F * (1.0 - 2.0**-50):
+        shrink = F * (1.0 - 2.0**-49) / ny
+        y0, y1, y2 = y0 * shrink, y1 * shrink, y2 * shrink
     out[dst, 0] = y0
     if m > 1:
         out[dst, 1] = y1
@@ -117,20 +127,16 @@ def vbpsmc_strict_tick(prm, st, pd, p, out, minv):  # pragma: no cover - compile
     """
     n = p.shape[0]
     T, H, V = prm[PARAM.T, 0], prm[PARAM.H, 0], prm[PARAM.V, 0]
-    K, B, L, F = prm[PARAM.K, 0], prm[PARAM.B, 0], prm[PARAM.L, 0], prm[PARAM.F, 0]
+    K, B, L = prm[PARAM.K, 0], prm[PARAM.B, 0], prm[PARAM.L, 0]
     # (28a), (28b): u* and u = V sat(u*/V), on the Euclidean norm
-    usq = 0.0
     for j in range(n):
         v = (p[j] - st[STATE.p_prev, j]) / T
         vd = (pd[j] - st[STATE.pd_prev, j]) / T
         out[OUT.u_star, j] = (pd[j] - p[j] + H * vd + T * v - st[STATE.da, j] / T) / (H + T)
-        usq += out[OUT.u_star, j] * out[OUT.u_star, j]
-    unorm = math.sqrt(usq)
-    scale = V / unorm if unorm > V else 1.0
+    scaled_sat(out, OUT.u_star, prm, PARAM.V, False, out, OUT.u)  # (28b), as VB-PSMC's
     # (28c): f*, from u and the measured velocity v
     speed_sq = 0.0
     for j in range(n):
-        out[OUT.u, j] = out[OUT.u_star, j] * scale
         v = (p[j] - st[STATE.p_prev, j]) / T
         speed_sq += v * v
         out[OUT.f_star, j] = (
@@ -153,9 +159,9 @@ def vbpsmc_strict_tick(prm, st, pd, p, out, minv):  # pragma: no cover - compile
     wnorm = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
     if wnorm > 0.0:
         beta = (V - speed) / (prm[PARAM.tau_v, 0] * wnorm)
-        project(out, OUT.f_star, OUT.f, w0 / wnorm, w1 / wnorm, w2 / wnorm, beta, F)
+        project(out, OUT.f_star, OUT.f, prm, w0 / wnorm, w1 / wnorm, w2 / wnorm, beta)
     else:  # at rest (or no inertia along v): the ball, as (28d)
-        project(out, OUT.f_star, OUT.f, 0.0, 0.0, 0.0, math.inf, F)
+        project(out, OUT.f_star, OUT.f, prm, 0.0, 0.0, 0.0, math.inf)
     # (28e) as VB-PSMC's, with the projected f
     for j in range(n):
         da_new = (T * T * out[OUT.f, j] - L * T * T * st[STATE.a, j] + B * st[STATE.da, j]) / (
