@@ -133,6 +133,8 @@ def test_task_space_and_pusher_run(tmp_path: Path) -> None:
         ["--env", REACHER, "--faults", "hard"],
         ["--env", "VBPSMCPusher-v0", "--space", "task"],
         ["--env", "Reacher-v5"],
+        ["--env", REACHER, "--servos", "vbpsmc_strict"],  # joint space: a point's law refused
+        ["--space", "joint", "--servos", "vbpsmc", "vbpsmc_strict"],
     ],
 )
 def test_what_an_env_cannot_run_is_refused(argv: list[str]) -> None:
@@ -146,7 +148,25 @@ def test_the_defaults_follow_the_env() -> None:
     assert (arm.policy, arm.space, arm.speed_limit) == ("aggressive", "task", 0.25)
     assert "none" not in arm.servos and arm.faults == list(compare.DEFAULT_FAULTS)
     assert (reacher.policy, reacher.space, reacher.speed_limit) == ("random", "joint", None)
-    assert reacher.servos == [*compare.SERVO_NAMES, "none"]
+    # joint space: every law but the one of a point's speed
+    assert reacher.servos == [s for s in compare.SERVO_NAMES if s != "vbpsmc_strict"] + ["none"]
+    assert "vbpsmc_strict" in arm.servos
+    assert "vbpsmc_strict" not in compare.parse_args(["--space", "joint"]).servos
     assert reacher.faults == list(compare.PEER_DEFAULT_FAULTS)
     aggressive = compare.parse_args(["--env", REACHER, "--policy", "aggressive"])
     assert "none" not in aggressive.servos
+
+
+def test_the_default_servos_run_and_the_raw_row_takes_only_its_keywords(tmp_path: Path) -> None:
+    argv = ["--env", REACHER, "--faults", "none", "--seeds", "1", "--episodes", "1",
+            "--workers", "1", "--no-plots", "--env-kwargs", '{"servo_params": {"T": 0.001}}',
+            "--out", str(tmp_path)]  # fmt: skip
+    rows, _ = compare.run(compare.parse_args(argv))
+    assert [r["servo"] for r in rows] == [*compare._laws_for("joint"), "none"]
+    # An episode without a view: the env's own is inferred (a peer's, or its raw env's).
+    for env in (gym.make(REACHER), SafetyMonitor(gym.make("Reacher-v5"), record_frames=True)):
+        env = (
+            compare.make_env("vbpsmc", "none", "joint", REACHER) if env.spec.id == REACHER else env
+        )
+        row, _ = compare.run_episode(env, compare._Policy("random", env, 0), 0)
+        assert math.isfinite(row["max_ee_speed"])

@@ -483,7 +483,8 @@ def test_safety_monitor_records_every_frame_as_its_figures_count_them() -> None:
         info = env.step(env.action_space.sample())[4]
         sub = info["substeps"]
         assert len(sub["time"]) == base.frame_skip and not info["sim_unstable"]
-        np.testing.assert_allclose(sub["time"], time0 + base.model.opt.timestep * np.arange(2))
+        # each sample the state after its frame, at its own time
+        np.testing.assert_allclose(sub["time"], time0 + base.model.opt.timestep * np.arange(1, 3))
         speed = np.linalg.norm(sub["ee_vel"], axis=1).max()
         assert speed == pytest.approx(info["ee_speed_max"], rel=1e-14)
         assert np.abs(sub["torque"] / env.force_bound).max() == info["force_ratio_max"]

@@ -179,6 +179,20 @@ def test_bad_input_is_refused() -> None:
     servo.inverse_inertia = np.full((2, 2), np.nan)
     with pytest.raises(ValueError, match="finite"):
         servo.step(np.ones(2), np.zeros(2))
+    for bad in (np.array([[1.0, 0.5], [0.0, 1.0]]), np.diag([1.0, -1.0])):
+        servo.inverse_inertia = bad
+        with pytest.raises(ValueError, match="symmetric positive semi-definite"):
+            servo.step(np.ones(2), np.zeros(2))
+    with pytest.raises(ValueError, match="tau_v must be at least T"):
+        VBPSMCStrict(tau_v=0.0005)
+    # A servo set on a joint-space loop directly (past checked_servo) is refused as it binds.
+    env = gym.make("VBPSMCArm-v0", space="joint")
+    env.reset(seed=0)
+    shield = env.unwrapped.shield
+    shield.servo = VBPSMCStrict()
+    shield.servo.reset(np.zeros(2))
+    with pytest.raises(ValueError, match="space='task'"):
+        shield.step(shield.command)
 
 
 def test_it_runs_by_name_alone_and_behind_the_shield_in_task_space() -> None:

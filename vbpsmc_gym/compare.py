@@ -208,7 +208,7 @@ def make_env(servo: str, fault: str, space: str = "task", env_id: str = ARM, **e
         env_kwargs = {"skip_parked_collisions": True, **env_kwargs}
         env = gym.make(ARM, servo=servo, space=space, record_substeps=True, **env_kwargs)
         return apply_faults(env, fault)
-    from vbpsmc_gym.servo_shield import SHIELD_KEYWORDS
+    from vbpsmc_gym.servo_shield import MONITOR_KEYWORDS, SHIELD_KEYWORDS
     from vbpsmc_gym.wrappers import SafetyMonitor
 
     peer = PEERS[env_id]
@@ -216,7 +216,8 @@ def make_env(servo: str, fault: str, space: str = "task", env_id: str = ARM, **e
         if fault != "none":
             raise ValueError(f"the env without a shield takes no event, got {fault!r}")
         own = {k: env_kwargs.pop(k) for k in SHIELD_KEYWORDS if k in env_kwargs}
-        return SafetyMonitor(gym.make(peer.raw_id, **env_kwargs), record_frames=True, **own)
+        watch = {k: v for k, v in own.items() if k in MONITOR_KEYWORDS}  # (no servo's keys)
+        return SafetyMonitor(gym.make(peer.raw_id, **env_kwargs), record_frames=True, **watch)
     env = gym.make(env_id, servo=servo, space=space, record_substeps=True, **env_kwargs)
     return apply_faults(env, [] if fault == "none" else [(fault, peer.events.get(fault, {}))])
 
@@ -261,9 +262,9 @@ class _View:
     :data:`PEERS`.
     """
 
-    def __init__(self, env: Any, env_id: str = ARM) -> None:
+    def __init__(self, env: Any, env_id: str | None = None) -> None:
         self.env, self.base = env, env.unwrapped
-        self.peer = PEERS.get(env_id)
+        self.peer = PEERS.get(env_id or _env_id_of(env))
         if self.peer is None:
             self.n_substeps, self.speed_limit = self.base.n_substeps, self.base.speed_limit
             self.speed_tolerance = self.base.speed_tolerance
@@ -301,6 +302,15 @@ class _View:
         return self.env.get_wrapper_attr("action_for")(planar_ik(self.base, target))
 
 
+def _env_id_of(env: Any) -> str:
+    """The comparison's env id of ``env`` (its spec's; a peer's raw env: that peer's)."""
+    spec_id = getattr(env.spec, "id", None) if env.spec is not None else None
+    for env_id, peer in PEERS.items():
+        if spec_id in (env_id, peer.raw_id):
+            return env_id
+    return ARM
+
+
 def planar_ik(base: Any, target: np.ndarray) -> np.ndarray:
     """The joint angles of a planar two-link arm (Reacher) that put its tip on ``target``.
 
@@ -308,7 +318,8 @@ def planar_ik(base: Any, target: np.ndarray) -> np.ndarray:
     """
     model, data = base.model, base.data
     l1, l2 = float(model.body("body1").pos[0]), float(model.body("fingertip").pos[0])
-    x, y = target[0] - data.xpos[model.body("body0").id, 0], target[1]
+    base_at = data.xpos[model.body("body0").id]
+    x, y = target[0] - base_at[0], target[1] - base_at[1]
     c = (x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2)
     elbow = math.acos(min(max(c, -1.0), 1.0)) * (1.0 if data.qpos[1] >= 0 else -1.0)
     shoulder = math.atan2(y, x) - math.atan2(l2 * math.sin(elbow), l1 + l2 * math.cos(elbow))
@@ -933,19 +944,20 @@ def _env_defaults(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """The env's defaults for the options left out, and the combinations it cannot run."""
     peer = PEERS.get(args.env)
     if peer is None:
-        args.servos = args.servos or list(SERVO_NAMES)
-        args.faults = args.faults or list(DEFAULT_FAULTS)
         args.policy, args.space = args.policy or "aggressive", args.space or "task"
+        args.servos = args.servos or _laws_for(args.space)
+        args.faults = args.faults or list(DEFAULT_FAULTS)
         args.speed_limit = 0.25 if args.speed_limit is None else args.speed_limit
         if UNSHIELDED in args.servos:
             p.error(f"--servos {UNSHIELDED} is for a Gymnasium env (--env), not {ARM}")
+        _check_space(p, args)
         return
     args.policy = args.policy or "random"  # (exploration: what the shield is for in RL)
     args.space = args.space or "joint"
     args.faults = args.faults or list(PEER_DEFAULT_FAULTS)
     if args.servos is None:  # the raw env where the policy means something for it
         aims = args.policy == "aggressive"
-        args.servos = [*SERVO_NAMES, *([] if aims else [UNSHIELDED])]
+        args.servos = [*_laws_for(args.space), *([] if aims else [UNSHIELDED])]
     if args.policy == "aggressive" and not peer.planar:
         p.error(f"--policy aggressive is defined for a planar arm, not {args.env}: use random "
                 "or a model")  # fmt: skip
@@ -957,6 +969,19 @@ def _env_defaults(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     refused = sorted(set(args.faults) - set(PEER_FAULTS))
     if refused:
         p.error(f"{args.env} takes the events {', '.join(PEER_FAULTS)}, not {refused}")
+    _check_space(p, args)
+
+
+def _laws_for(space: str) -> list[str]:
+    """Every registered law that servos ``space`` (``vbpsmc_strict``: task space only)."""
+    return [s for s in SERVO_NAMES if space == "task" or not SERVOS[s].needs_inertia]
+
+
+def _check_space(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """A parser error for a law asked for in a space it does not servo."""
+    refused = [s for s in args.servos if s in SERVOS and s not in _laws_for(args.space)]
+    if refused:
+        p.error(f"{refused} bound a point's speed in task space: not with --space {args.space}")
 
 
 def check_env_kwargs(

@@ -31,8 +31,8 @@ same rule on the task-space inertia ``Λ = (J M⁻¹ Jᵀ)⁻¹``, whose smalles
 reach (Reacher: 21 kg; the heaviest direction, towards the stretched arm, exceeds 800 kg) is
 the design mass; ``F`` the largest force whose ``Jᵀ f`` every motor delivers anywhere in the
 reach; ``V`` the point's speed limit; ``norm="l2"`` (:func:`task_gains`). The action is
-mapped onto a box clear of the base (:meth:`Annulus.box`; Reacher: ``x ∈ [0.039, 0.145]``,
-``|y| ≤ 0.122`` m), so that no straight path of the proxy crosses the singular poses. Its
+mapped onto a box clear of the base (:meth:`Annulus.box`; Reacher: ``x ∈ [0.039, 0.144]``,
+``|y| ≤ 0.123`` m), so that no straight path of the proxy crosses the singular poses. Its
 targets outside that box cannot be reached: for the reach task, use joint space.
 """
 
@@ -539,7 +539,8 @@ class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
         site, body, joint_speed: As :class:`ServoShield`'s.
         record_frames: Whether ``info["substeps"]`` holds every frame (``time``, ``qvel``,
             ``ee_pos``, ``ee_vel``, ``torque``, and ``force``: the torque, the force the
-            policy applies), as a shielded env's record does at every tick.
+            policy applies), as a shielded env's record does at every tick; each sample is the
+            state after its frame, at its own ``time``.
 
     Example:
         >>> import gymnasium as gym
@@ -658,8 +659,7 @@ class SafetyMonitor(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
             columns = zip(*self._frames, strict=True)
             frames = dict(zip(("time", "qvel", "ee_pos", "ee_vel", "torque"),
                               map(np.array, columns), strict=True))  # fmt: skip
-            # The record's time is each sample's start (the frame's), as a shield's ticks'.
-            frames["time"] = frames["time"] - self.env.unwrapped.model.opt.timestep
+            # (each sample's time is its state's: the end of its frame)
             info["substeps"] = {**frames, "force": frames["torque"].copy()}
         return obs, reward, terminated, truncated, info
 
@@ -680,6 +680,8 @@ class _MonitorStats:
 #: The keywords that go to :class:`ServoShield` (the others go to the peer env).
 SHIELD_KEYWORDS = ("servo", "space", "servo_params", "speed_limit", "record_substeps", "site",
                    "body", "joint_speed")  # fmt: skip
+#: Those of them that :class:`SafetyMonitor` takes too (the others are the servo's).
+MONITOR_KEYWORDS = ("speed_limit", "site", "body", "joint_speed")
 
 
 def _shielded(peer: type, kwargs: dict[str, Any]) -> ServoShield:

@@ -712,6 +712,13 @@ class Shield:
                 raise ValueError("data is not the model's (mujoco.MjData(model))")
         self.check_timestep()
         check_law(servo)  # also one assigned to .servo directly
+        if servo.needs_inertia:  # (checked_servo says so for a new servo; here: any servo)
+            if self.joint_space:
+                raise ValueError(f"{type(servo).__name__} servos a point in task space, not "
+                                 "joints: use space='task'")  # fmt: skip
+            if not _mjcall.SOLVEM:  # pragma: no cover - only where the wheel's layout differs
+                raise RuntimeError(f"{type(servo).__name__} needs MuJoCo's mj_solveM, whose C "
+                                   "library was not found")  # fmt: skip
         rec = self._rec if self.record_substeps else self._no_rec
         if self._solve.shape[1] != model.nv:  # another model's (its scratch for mj_solveM)
             self._solve = np.zeros((2 * self.dims, model.nv))

@@ -154,8 +154,9 @@ class VBPSMCStrictConfig(VBPSMCConfig):
     """Gains of ``vbpsmc_strict``: VB-PSMC's plus the speed barrier's (task space, l2).
 
     Attributes:
-        tau_v: Time constant of the speed barrier [s]: how fast the robot's speed may
-            approach ``V`` (the default: what held the arm's speed within ``V``).
+        tau_v: Time constant of the speed barrier [s], at least ``T``: how fast the robot's
+            speed may approach ``V`` (the default: what held the arm's speed within ``V``).
+            The bound holds while ``model_scale · T`` is below ``tau_v`` (docs).
         mass: Isotropic inertia [kg] of the servo alone (``Servo.step``); in an env the
             shield supplies the model's task-space inertia at every tick instead.
         model_scale: Error of the inertia model, ``M̂ = model_scale · M`` [-] (1: the model).
@@ -171,6 +172,11 @@ class VBPSMCStrictConfig(VBPSMCConfig):
             raise ValueError(
                 "vbpsmc_strict bounds the Euclidean speed (norm='l2'); per-coordinate bounds "
                 f"would couple through the inertia, got norm={self.norm!r}"
+            )
+        if np.any(np.asarray(self.tau_v) < self.T):
+            raise ValueError(
+                f"tau_v must be at least T = {self.T} s (the barrier acts once a tick: a "
+                f"shorter time constant overshoots it), got {self.tau_v!r}"
             )
 
 

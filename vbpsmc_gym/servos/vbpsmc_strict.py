@@ -202,7 +202,8 @@ class VBPSMCStrict(Servo):
 
     #: The task-space inverse inertia ``Λ⁻¹`` [1/kg] that :meth:`step` uses, ``(n, n)`` or one
     #: per row ``(..., n, n)``; ``None``: ``I / mass``. (In an env the shield computes it from
-    #: the model at every tick; set here, the servo alone replays that.)
+    #: the model at every tick; set here, the servo alone replays that. A copy made by
+    #: ``replace`` starts from ``None``, like its state.)
     inverse_inertia: np.ndarray | None = None
 
     def _inertia_input(self, rows: int, n: int) -> np.ndarray:
@@ -225,6 +226,12 @@ class VBPSMCStrict(Servo):
                              f"{given.shape}") from None  # fmt: skip
         if not np.all(np.isfinite(minv)):
             raise ValueError("inverse_inertia must be finite")
+        if self.inverse_inertia is not None and (
+            not np.allclose(minv, np.swapaxes(minv, -1, -2), rtol=1e-9, atol=0.0)
+            or np.any(np.linalg.eigvalsh(minv) < 0.0)
+        ):
+            raise ValueError("inverse_inertia must be symmetric positive semi-definite "
+                             "(J M⁻¹ Jᵀ)")  # fmt: skip
         return np.ascontiguousarray(minv)
 
 
