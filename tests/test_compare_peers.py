@@ -162,7 +162,7 @@ def test_the_default_servos_run_and_the_raw_row_takes_only_its_keywords(tmp_path
             "--workers", "1", "--no-plots", "--env-kwargs", '{"servo_params": {"T": 0.001}}',
             "--out", str(tmp_path)]  # fmt: skip
     rows, _ = compare.run(compare.parse_args(argv))
-    assert [r["servo"] for r in rows] == [*compare._laws_for("joint"), "none"]
+    assert [r["servo"] for r in rows] == [*compare.laws_for("joint"), "none"]
     # An episode without a view: the env's own is inferred (a peer's, or its raw env's).
     for env in (gym.make(REACHER), SafetyMonitor(gym.make("Reacher-v5"), record_frames=True)):
         env = (

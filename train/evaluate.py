@@ -24,7 +24,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """Command-line arguments."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("run", type=Path, help="run folder written by train/ppo.py")
-    p.add_argument("--servos", nargs="+", default=list(compare.SERVO_NAMES))
+    p.add_argument("--servos", nargs="+", default=None,
+                   help="default: every law that servos the run's space")  # fmt: skip
     p.add_argument("--faults", nargs="+", default=["none", "medium"])
     p.add_argument("--episodes", type=int, default=100, help="episodes per seed")
     p.add_argument("--seeds", type=int, default=1, help="evaluation seeds")
@@ -46,11 +47,12 @@ def main(argv: list[str] | None = None) -> Path:
     env_kwargs.pop("servo", None)  # ppo.py refuses them in --env-kwargs; older runs may have them
     env_kwargs.pop("space", None)
     out = args.out or args.run / "eval"
+    space = saved.get("space", "task")
     argv_compare = [
         "--policy",
         str(model),
         "--servos",
-        *args.servos,
+        *(args.servos or compare.laws_for(space)),
         "--faults",
         *args.faults,
         "--episodes",
@@ -58,7 +60,7 @@ def main(argv: list[str] | None = None) -> Path:
         "--seeds",
         str(args.seeds),
         "--space",
-        saved.get("space", "task"),
+        space,
         "--speed-limit",
         str(speed_limit),
         "--env-kwargs",

@@ -98,6 +98,13 @@ class Args:
     (SB3's DummyVecEnv: envs one after the other in this process) or subproc (one process per
     env). native and dummy train bit-identical policies; native spends less time in the env."""
 
+    def check(self, parser: argparse.ArgumentParser) -> None:
+        """A parser error for arguments of a variant's own that do not fit (none here)."""
+
+    def variant(self) -> str:
+        """What the run name adds to the servo for a variant of the algorithm (none here)."""
+        return ""
+
 
 def _field_docs(cls: type) -> dict[str, str]:
     """The attribute docstrings of a dataclass (the string literal after each field)."""
@@ -110,12 +117,16 @@ def _field_docs(cls: type) -> dict[str, str]:
     return docs
 
 
-def parse_args(argv: list[str] | None = None) -> Args:
-    """``Args`` from the command line (``--total-timesteps``, ``--env-kwargs`` JSON, ...)."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def parse_args(
+    argv: list[str] | None = None, cls: type[Args] = Args, description: str | None = None
+) -> Any:
+    """``cls`` (``Args`` or a subclass) from the command line (``--total-timesteps``, ...)."""
+    parser = argparse.ArgumentParser(description=description or __doc__.splitlines()[0])
     # argparse %-formats help strings: a literal % ("~30% less") must be doubled.
-    docs = {k: v.replace("%", "%%") for k, v in _field_docs(Args).items()}
-    for f in dataclasses.fields(Args):
+    docs = {}
+    for klass in reversed([k for k in cls.__mro__ if dataclasses.is_dataclass(k)]):
+        docs.update({k: v.replace("%", "%%") for k, v in _field_docs(klass).items()})
+    for f in dataclasses.fields(cls):
         flag = "--" + f.name.replace("_", "-")
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         if f.type in ("bool",):
@@ -123,11 +134,10 @@ def parse_args(argv: list[str] | None = None) -> Args:
                 flag, action=argparse.BooleanOptionalAction, default=default, help=docs.get(f.name)
             )
             continue
-        kind = {"int": int, "int | None": int, "Path": Path, "dict[str, Any]": json.loads}.get(
-            f.type, str
-        )
+        kind = {"int": int, "int | None": int, "float": float, "Path": Path,
+                "dict[str, Any]": json.loads}.get(f.type, str)  # fmt: skip
         parser.add_argument(flag, type=kind, default=default, help=docs.get(f.name))
-    args = Args(**vars(parser.parse_args(argv)))
+    args = cls(**vars(parser.parse_args(argv)))
     if args.servo not in SERVOS:
         parser.error(f"--servo must be one of {list(SERVOS)}")
     if args.vec_env not in ("dummy", "subproc", "native"):
@@ -148,6 +158,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
         parser.error("--vec-env must be dummy or subproc for an --env-id but VBPSMCArm-v0")
     if args.env_id in SHIELDED + UNSHIELDED and args.space != "task":
         parser.error("--space must be left out for these envs (the servo runs in joint space)")
+    args.check(parser)
     return args
 
 
@@ -202,7 +213,7 @@ class SafetyMetricsCallback(BaseCallback):
     (substeps over the limit times the timestep) and the peak servo force.
     """
 
-    def __init__(self, csv_path: Path, timestep: float) -> None:
+    def __init__(self, csv_path: Path, timestep: float, args: Args | None = None) -> None:
         super().__init__()
         self.csv_path = csv_path
         self.timestep = timestep
@@ -226,7 +237,8 @@ class SafetyMetricsCallback(BaseCallback):
             self._cost[i] += info["cost"]
             self._over[i] += info["violations"]["speed"]
             self._force[i] = max(self._force[i], info["force_max"])
-            self._return[i] += rewards[i]
+            # The env's reward (a variant's shaping keeps it there: the return is the task's).
+            self._return[i] += info.get("task_reward", rewards[i])
             if dones[i]:
                 row = {
                     "timesteps": self.num_timesteps,
@@ -236,11 +248,16 @@ class SafetyMetricsCallback(BaseCallback):
                     "time_over_speed_limit": float(self._over[i] * self.timestep),
                     "max_servo_force": float(self._force[i]),
                 }
+                row.update(self.episode_extras())
                 self.rows.append(row)
                 for key in ("episode_cost", "time_over_speed_limit", "max_servo_force", "success"):
                     self.logger.record_mean(f"safety/{key}", row[key])
                 self._cost[i] = self._over[i] = self._force[i] = self._return[i] = 0.0
         return True
+
+    def episode_extras(self) -> dict[str, Any]:
+        """A variant's columns of a finished episode's row (none here)."""
+        return {}
 
     def _on_training_end(self) -> None:
         if self.rows:
@@ -283,17 +300,26 @@ def run_name(args: Args) -> str:
 
     ``none`` for the servo of an env without one.
     """
-    if args.env_id in UNSHIELDED:
-        return f"{args.env_id}__none__{args.seed}"
-    name = f"{args.env_id}__{args.servo}__{args.seed}"
-    return (
-        name if args.space == "task" else f"{args.env_id}__{args.servo}-{args.space}__{args.seed}"
-    )
+    servo = ("none" if args.env_id in UNSHIELDED else args.servo) + args.variant()
+    if args.space != "task":
+        servo += f"-{args.space}"
+    return f"{args.env_id}__{servo}__{args.seed}"
 
 
 def main(argv: list[str] | None = None) -> Path:
     """Train, evaluate periodically, save everything; returns the run folder."""
-    args = parse_args(argv)
+    return train(parse_args(argv))
+
+
+def train(args: Args, wrap: Any = None, metrics: Any = SafetyMetricsCallback) -> Path:
+    """The run of ``args``; returns its folder.
+
+    For a variant of the algorithm (``train/ppo_lagrangian.py``): ``wrap(env, training)``
+    wraps the training env (``training=True``) below the reward normalisation, the rewards PPO
+    learns from, and the evaluation env alike (``False``: SB3 syncs the normalisation through
+    wrapper chains of the same depth), and ``metrics(csv_path, timestep, args)`` is its
+    per-episode callback.
+    """
     try:  # this process (subproc workers keep them)
         vbpsmc_gym.set_mujoco_timers(args.mujoco_timers)
     except RuntimeError as err:  # pragma: no cover - a MuJoCo whose C library is not found
@@ -330,7 +356,8 @@ def main(argv: list[str] | None = None) -> Path:
     )
     venv = make_venv(args.env_id, args.vec_env, n_envs, args.seed, env_kwargs)
     timer = EnvTimer(venv)
-    env = VecNormalize(timer, gamma=hp.get("gamma", 0.99)) if normalize else timer
+    shaped = timer if wrap is None else wrap(timer, True)
+    env = VecNormalize(shaped, gamma=hp.get("gamma", 0.99)) if normalize else shaped
     # All evaluation episodes at once, one per arm: the policy then runs on a batch of
     # observations per step instead of one (the default run: 67-73 s instead of 96 s). Single
     # envs in this process also for subproc: 20 processes would not pay off.
@@ -339,6 +366,8 @@ def main(argv: list[str] | None = None) -> Path:
     # The same wrapper chain as training (SB3 syncs the normalization through it), and its time
     # is environment time too: evaluation is part of the default run.
     eval_timer = eval_env = EnvTimer(eval_env)
+    if wrap is not None:
+        eval_env = wrap(eval_env, False)
     if normalize:
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False)
 
@@ -361,7 +390,7 @@ def main(argv: list[str] | None = None) -> Path:
             deterministic=True,
             verbose=0,
         ),
-        SafetyMetricsCallback(run_dir / "metrics.csv", timestep),
+        metrics(run_dir / "metrics.csv", timestep, args),
         CheckpointCallback(
             max(1, args.checkpoint_freq // n_envs),
             str(run_dir / "checkpoints"),

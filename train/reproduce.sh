@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
-# Reproduce train/results/: 3 servos x 3 seeds of PPO (300k steps each, two runs at a time on
-# 2 cores), final evaluation (100 episodes with the training servo), the train-with x
-# deploy-with matrix (20 episodes per cell and seed, faults none and medium; deployed also
-# through the baselines pid_sat, slew_pid, cascade and otg_pid), the summary, and PPO on
-# Reacher-v5 with and without the servo (train/reacher.py, about 9 minutes more).
-# About 20 minutes on an idle 2-core machine. Usage: bash train/reproduce.sh [RUNS_DIR]
+# Reproduce train/results/: 3 servos x 3 seeds of PPO and 3 x 3 of PPO-Lagrangian (through PID
+# at cost limits 0 and 5, through VB-PSMC at 0; train/ppo_lagrangian.py), 300k steps each, two
+# runs at a time on 2 cores; final evaluation (100 episodes with the training servo), the
+# train-with x deploy-with matrix (20 episodes per cell and seed, faults none and medium;
+# deployed also through the baselines pid_sat, slew_pid, cascade and otg_pid), the summary
+# (with the cost while learning), and PPO on Reacher-v5 with and without the servo
+# (train/reacher.py, about 9 minutes more). Usage: bash train/reproduce.sh [RUNS_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -14,11 +15,17 @@ export OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 MUJOCO_GL=egl
 jobs=()
 for servo in pid psmc vbpsmc; do
   for seed in 0 1 2; do
-    jobs+=("$servo $seed")
+    jobs+=("train/ppo.py --servo $servo --seed $seed")
   done
 done
-printf '%s\n' "${jobs[@]}" | xargs -P 2 -L 1 sh -c \
-  "$PY train/ppo.py --servo \$0 --seed \$1 --out $RUNS --no-progress-bar > /dev/null"
+for seed in 0 1 2; do
+  for lagrangian in "pid 0" "pid 5" "vbpsmc 0"; do
+    set -- $lagrangian
+    jobs+=("train/ppo_lagrangian.py --servo $1 --cost-limit $2 --seed $seed")
+  done
+done
+printf '%s\n' "${jobs[@]}" | xargs -P 2 -I {} sh -c \
+  "$PY {} --out $RUNS --no-progress-bar > /dev/null"
 for run in "$RUNS"/VBPSMCArm-v0__*__*; do
   servo=$(basename "$run" | awk -F'__' '{print $2}' | cut -d- -f1)  # vbpsmc-joint: vbpsmc
   $PY train/evaluate.py "$run" --servos "$servo" --faults none --episodes 100 --workers 2 \

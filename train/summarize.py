@@ -7,7 +7,10 @@ reads every ``{env}__{servo}__{seed}`` folder under ``--runs`` (``evaluations.np
 ``eval_final/`` and ``eval_matrix/``) and writes:
 
 * ``learning_curves.csv`` / ``learning_curves.png``: eval success rate and return against
-  environment steps, per servo (mean and range over seeds);
+  environment steps, per method (PPO through each servo, PPO-Lagrangian: mean and range over
+  seeds), and in the plot the training episodes' cost and time over the speed limit;
+* ``training_cost.csv`` / ``cost_curves.csv``: the cost incurred while learning, per method:
+  the cumulative training cost, the time to 90% success, and the curves of the plot;
 * ``first_success_90.csv``: per servo, the first evaluation whose success over all seeds'
   episodes is at least 90%;
 * ``final_success.csv``: success over the final evaluation episodes, per run and per servo;
@@ -22,12 +25,51 @@ import argparse
 import csv
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from vbpsmc_gym.compare import COLOURS, LABELS, SERVO_NAMES, mean_ci
+from vbpsmc_gym.servos import SERVOS
+
+#: A method: a servo's PPO (its name), or PPO-Lagrangian through it at a cost limit d
+#: (``{servo}-lagrangian{d}``, ``train/ppo_lagrangian.py``'s run names).
+LAGRANGIAN = re.compile(r"^(?P<servo>[a-z_]+)-lagrangian(?P<limit>[0-9.]+)$")
+
+
+def servo_of(method: str) -> str:
+    """The servo a method trains through."""
+    match = LAGRANGIAN.match(method)
+    return match["servo"] if match else method
+
+
+def _is_method(name: str) -> bool:
+    return name in SERVO_NAMES or (bool(LAGRANGIAN.match(name)) and servo_of(name) in SERVOS)
+
+
+def method_order(method: str) -> tuple[int, float]:
+    """PPO through each servo in the registry's order, then PPO-Lagrangian by servo and d."""
+    match = LAGRANGIAN.match(method)
+    if match is None:
+        return (SERVO_NAMES.index(method), -1.0)
+    return (len(SERVO_NAMES) + SERVO_NAMES.index(match["servo"]), float(match["limit"]))
+
+
+def method_label(method: str) -> str:
+    """``VB-PSMC`` (PPO through it), ``PPO-Lag. PID, d = 5``."""
+    match = LAGRANGIAN.match(method)
+    if match is None:
+        return LABELS[method]
+    return f"PPO-Lag. {LABELS[match['servo']]}, d = {float(match['limit']):g}"
+
+
+def _style(method: str) -> dict[str, Any]:
+    """The servo's colour; PPO-Lagrangian dashed (d = 0) or dotted (other limits)."""
+    match = LAGRANGIAN.match(method)
+    ls = "-" if match is None else ("--" if float(match["limit"]) == 0 else ":")
+    return {"color": COLOURS[servo_of(method)], "ls": ls}
 
 
 def _runs(root: Path) -> list[tuple[str, int, Path]]:
@@ -35,11 +77,16 @@ def _runs(root: Path) -> list[tuple[str, int, Path]]:
     for d in sorted(root.iterdir()):
         parts = d.name.split("__")
         if len(parts) == 3 and (d / "evaluations.npz").is_file():
-            if parts[1] not in SERVO_NAMES:  # e.g. vbpsmc-joint: not mixed into task space
-                print(f"skipping {d.name}: the summary covers task-space runs of {SERVO_NAMES}")
+            if not _is_method(parts[1]):  # e.g. vbpsmc-joint: not mixed into task space
+                print(f"skipping {d.name}: the summary covers task-space runs of {SERVO_NAMES}"
+                      " and their PPO-Lagrangian (servo-lagrangian{d})")  # fmt: skip
                 continue
             out.append((parts[1], int(parts[2]), d))
-    return out
+    return sorted(out, key=lambda r: (method_order(r[0]), r[1]))
+
+
+def _methods(runs: list[tuple[str, int, Path]]) -> list[str]:
+    return sorted({m for m, _, _ in runs}, key=method_order)
 
 
 def _write(rows: list[dict[str, Any]], path: Path) -> None:
@@ -58,6 +105,89 @@ def _read_csv(path: Path) -> list[dict[str, str]]:
 SUCCESS_TARGET = 0.9
 
 
+#: The training episodes' curves: the mean over the episodes that ended in each bin [steps].
+COST_BIN = 10_000
+
+
+def _training_episodes(d: Path) -> list[dict[str, float]]:
+    """A run's training episodes (``metrics.csv``), as numbers."""
+    path = d / "metrics.csv"
+    if not path.is_file():
+        return []
+    return [{k: float(v) for k, v in row.items()} for row in _read_csv(path)]
+
+
+def training_curves(
+    runs: list[tuple[str, int, Path]], key: str
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per method: the bins' ends and each seed's mean ``key`` of the training episodes that
+    ended in each :data:`COST_BIN` (a bin no episode of a seed ended in: its previous)."""
+    out = {}
+    for method in _methods(runs):
+        seeds = [_training_episodes(d) for m, _, d in runs if m == method]
+        seeds = [eps for eps in seeds if eps]
+        if not seeds:
+            continue
+        n_bins = min(math.ceil(eps[-1]["timesteps"] / COST_BIN) for eps in seeds)
+        per_seed = np.zeros((len(seeds), n_bins))
+        for i, eps in enumerate(seeds):
+            steps = np.array([e["timesteps"] for e in eps])
+            values = np.array([e[key] for e in eps])
+            which = np.minimum((steps - 1) // COST_BIN, n_bins - 1).astype(int)
+            last = values[0]
+            for b in range(n_bins):
+                sel = values[which == b]
+                last = per_seed[i, b] = sel.mean() if len(sel) else last
+        out[method] = ((np.arange(n_bins) + 1) * COST_BIN, per_seed)
+    return out
+
+
+def training_cost(runs: list[tuple[str, int, Path]], out: Path) -> list[dict[str, Any]]:
+    """Per method: the cost incurred while learning, and the time to 90% success.
+
+    The cumulative training cost (the steps with a violation, summed over every training
+    episode of a run), the time over the speed limit summed likewise, and the last bin's mean
+    episode cost, as mean, min and max over the seeds; ``first_success_90`` from
+    ``first_success_90.csv`` (:func:`learning_curves`). Writes ``training_cost.csv`` and the
+    cost curves, ``cost_curves.csv``.
+    """
+    first = {}
+    if (out / "first_success_90.csv").is_file():
+        first = {r["servo"]: r["first_timesteps"] for r in _read_csv(out / "first_success_90.csv")}
+    rows = []
+    for method in _methods(runs):
+        seeds = [_training_episodes(d) for m, _, d in runs if m == method]
+        seeds = [eps for eps in seeds if eps]
+        if not seeds:
+            continue
+        row: dict[str, Any] = {"method": method, "label": method_label(method),
+                               "seeds": len(seeds)}  # fmt: skip
+        totals = {
+            "cumulative_cost": [sum(e["episode_cost"] for e in eps) for eps in seeds],
+            "cumulative_time_over_speed_limit": [
+                sum(e["time_over_speed_limit"] for e in eps) for eps in seeds
+            ],
+        }
+        bins, final = training_curves(runs, "episode_cost")[method]
+        totals["final_episode_cost"] = list(final[:, -1])
+        for key, values in totals.items():
+            row[f"{key}_mean"] = float(np.mean(values))
+            row[f"{key}_min"], row[f"{key}_max"] = float(np.min(values)), float(np.max(values))
+        row["first_success_90"] = first.get(method, "")
+        rows.append(row)
+    if rows:
+        _write(rows, out / "training_cost.csv")
+        curves = []
+        for key in ("episode_cost", "time_over_speed_limit"):
+            for method, (bins, per_seed) in training_curves(runs, key).items():
+                for b, end in enumerate(bins):
+                    curves.append({"method": method, "metric": key, "timesteps": int(end),
+                                   "mean": per_seed[:, b].mean(), "min": per_seed[:, b].min(),
+                                   "max": per_seed[:, b].max()})  # fmt: skip
+        _write(curves, out / "cost_curves.csv")
+    return rows
+
+
 def learning_curves(runs: list[tuple[str, int, Path]], out: Path) -> None:
     """Eval success and return against steps, per servo, as CSV and PNG."""
     import matplotlib
@@ -67,11 +197,10 @@ def learning_curves(runs: list[tuple[str, int, Path]], out: Path) -> None:
 
     rows: list[dict[str, Any]] = []
     first: list[dict[str, Any]] = []
-    fig, (ax_s, ax_r) = plt.subplots(1, 2, figsize=(10, 3.8))
-    for servo in SERVO_NAMES:
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7.2))
+    (ax_s, ax_r), (ax_c, ax_t) = axes
+    for servo in _methods(runs):
         curves = [np.load(d / "evaluations.npz") for s, _, d in runs if s == servo]
-        if not curves:
-            continue
         n = min(len(c["timesteps"]) for c in curves)
         steps = curves[0]["timesteps"][:n]
         succ = np.array([c["successes"][:n].mean(axis=1) for c in curves])
@@ -102,21 +231,27 @@ def learning_curves(runs: list[tuple[str, int, Path]], out: Path) -> None:
                     "return_max": ret[:, i].max(),
                 }
             )
+        style = _style(servo)
         for ax, y in ((ax_s, succ), (ax_r, ret)):
-            ax.plot(
-                steps,
-                y.mean(0),
-                color=COLOURS[servo],
-                label=f"{LABELS[servo]} ({len(curves)} seeds)",
-            )
-            ax.fill_between(steps, y.min(0), y.max(0), color=COLOURS[servo], alpha=0.2)
+            ax.plot(steps, y.mean(0), **style,
+                    label=f"{method_label(servo)} ({len(curves)} seeds)")  # fmt: skip
+            ax.fill_between(steps, y.min(0), y.max(0), color=style["color"], alpha=0.15)
+    for ax, key in ((ax_c, "episode_cost"), (ax_t, "time_over_speed_limit")):
+        for method, (bins, per_seed) in training_curves(runs, key).items():
+            style = _style(method)
+            ax.plot(bins, per_seed.mean(0), **style)
+            ax.fill_between(bins, per_seed.min(0), per_seed.max(0), color=style["color"],
+                            alpha=0.15)  # fmt: skip
     ax_s.set_ylabel("eval success rate")
     ax_r.set_ylabel("eval return")
-    for ax in (ax_s, ax_r):
+    ax_c.set_ylabel("training episode cost [steps]")
+    ax_t.set_ylabel("training time over the speed limit [s]")
+    for ax in axes.flat:
         ax.set_xlabel("environment steps")
         ax.grid(alpha=0.3)
-    ax_s.legend(fontsize=8)
-    fig.suptitle("PPO on VBPSMCArm-v0: mean and range over seeds", fontsize=10)
+    ax_s.legend(fontsize=7)
+    fig.suptitle("PPO on VBPSMCArm-v0: mean and range over seeds (bottom: the training "
+                 f"episodes, per {COST_BIN // 1000}k steps)", fontsize=10)  # fmt: skip
     fig.tight_layout()
     fig.savefig(out / "learning_curves.png", dpi=110)
     plt.close(fig)
@@ -132,7 +267,7 @@ def final_success(runs: list[tuple[str, int, Path]], out: Path) -> list[dict[str
         path = d / "eval_final" / "episodes.csv"
         if not path.is_file():
             continue
-        eps = [r for r in _read_csv(path) if r["servo"] == servo and r["fault"] == "none"]
+        eps = [r for r in _read_csv(path) if r["servo"] == servo_of(servo) and r["fault"] == "none"]
         rows.append(
             {
                 "servo": servo,
@@ -141,7 +276,7 @@ def final_success(runs: list[tuple[str, int, Path]], out: Path) -> list[dict[str
                 "success": float(np.mean([float(r["success"]) for r in eps])),
             }
         )
-    for servo in SERVO_NAMES:
+    for servo in _methods(runs):
         vals = [r["success"] for r in rows if r["servo"] == servo and isinstance(r["seed"], int)]
         if vals:
             mean, ci, n = mean_ci(vals)
@@ -190,7 +325,7 @@ def deploy_matrix(runs: list[tuple[str, int, Path]], out: Path) -> list[dict[str
         key=lambda r: (
             r["fault"] != "none",
             r["fault"],
-            order[r["trained_with"]],
+            method_order(r["trained_with"]),
             order[r["deployed_with"]],
         )
     )
@@ -220,7 +355,7 @@ def matrix_markdown(rows: list[dict[str, Any]]) -> str:
             if r["fault"] != fault:
                 continue
             lines.append(
-                f"| {LABELS[r['trained_with']]} | {LABELS[r['deployed_with']]} | "
+                f"| {method_label(r['trained_with'])} | {LABELS[r['deployed_with']]} | "
                 f"{_fmt(r['success_mean'], r['success_ci95'], 2)} | "
                 f"{_fmt(r['episode_cost_mean'], r['episode_cost_ci95'], 1)} | "
                 f"{_fmt(r['time_over_speed_limit_mean'], r['time_over_speed_limit_ci95'], 3)} |"
@@ -251,6 +386,7 @@ def main(argv: list[str] | None = None) -> None:
     if not runs:
         raise SystemExit(f"no run folders with evaluations.npz under {args.runs}")
     learning_curves(runs, args.out)
+    training_cost(runs, args.out)
     final_success(runs, args.out)
     deploy_matrix(runs, args.out)
     throughput(runs, args.out)

@@ -945,7 +945,7 @@ def _env_defaults(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     peer = PEERS.get(args.env)
     if peer is None:
         args.policy, args.space = args.policy or "aggressive", args.space or "task"
-        args.servos = args.servos or _laws_for(args.space)
+        args.servos = args.servos or laws_for(args.space)
         args.faults = args.faults or list(DEFAULT_FAULTS)
         args.speed_limit = 0.25 if args.speed_limit is None else args.speed_limit
         if UNSHIELDED in args.servos:
@@ -957,7 +957,7 @@ def _env_defaults(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     args.faults = args.faults or list(PEER_DEFAULT_FAULTS)
     if args.servos is None:  # the raw env where the policy means something for it
         aims = args.policy == "aggressive"
-        args.servos = [*_laws_for(args.space), *([] if aims else [UNSHIELDED])]
+        args.servos = [*laws_for(args.space), *([] if aims else [UNSHIELDED])]
     if args.policy == "aggressive" and not peer.planar:
         p.error(f"--policy aggressive is defined for a planar arm, not {args.env}: use random "
                 "or a model")  # fmt: skip
@@ -972,14 +972,14 @@ def _env_defaults(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     _check_space(p, args)
 
 
-def _laws_for(space: str) -> list[str]:
+def laws_for(space: str) -> list[str]:
     """Every registered law that servos ``space`` (``vbpsmc_strict``: task space only)."""
     return [s for s in SERVO_NAMES if space == "task" or not SERVOS[s].needs_inertia]
 
 
 def _check_space(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """A parser error for a law asked for in a space it does not servo."""
-    refused = [s for s in args.servos if s in SERVOS and s not in _laws_for(args.space)]
+    refused = [s for s in args.servos if s in SERVOS and s not in laws_for(args.space)]
     if refused:
         p.error(f"{refused} bound a point's speed in task space: not with --space {args.space}")
 

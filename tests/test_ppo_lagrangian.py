@@ -1,0 +1,96 @@
+"""PPO-Lagrangian (``train/ppo_lagrangian.py``): the multiplier, the shaping, a smoke run, and
+the training-cost summary (``train/summarize.py``)."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import itertools
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_train import ROOT, _run
+
+
+def _module(name: str) -> object:
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, ROOT / "train" / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+lag = _module("ppo_lagrangian")
+summarize = _module("summarize")
+
+
+@pytest.mark.parametrize("kind", ["gradient", "pid"])
+def test_the_multiplier_rises_above_the_limit_and_falls_to_zero_below_it(kind: str) -> None:
+    m = lag.Multiplier(lag.Args(cost_limit=5.0, lagrangian_lr=0.1, multiplier=kind, kp=0.05))
+    values = [m.update(25.0) for _ in range(10)]
+    assert all(b > a for a, b in itertools.pairwise(values)) and values[0] > 0
+    if kind == "gradient":
+        assert values[-1] == pytest.approx(0.1 * 20.0 * 10)  # λ += η (Ĉ - d), from 0
+    falling = [m.update(0.0) for _ in range(200)]
+    assert all(v >= 0.0 for v in falling) and falling[-1] == 0.0
+    assert all(b <= a for a, b in itertools.pairwise(falling))
+
+
+def test_the_shaped_reward_is_the_task_reward_less_lambda_times_the_cost() -> None:
+    from vbpsmc_gym.sb3 import make_sb3_vec_env
+
+    m = lag.Multiplier(lag.Args(lagrange_init=3.0))
+    venv = lag.LagrangianReward(make_sb3_vec_env(4, servo="pid"), m)
+    venv.reset()
+    seen_cost = False
+    for _ in range(30):
+        _, rewards, _, infos = venv.step(np.random.default_rng(0).uniform(-1, 1, (4, 2)))
+        task = np.array([i["task_reward"] for i in infos])
+        cost = np.array([i["cost"] for i in infos])
+        np.testing.assert_allclose(rewards, task - 3.0 * cost, rtol=1e-6)
+        seen_cost |= bool(cost.any())
+    assert seen_cost
+    untouched = lag.LagrangianReward(make_sb3_vec_env(2), None)  # the evaluation env's
+    untouched.reset()
+    _, rewards, _, infos = untouched.step(np.zeros((2, 2), np.float32))
+    assert all("task_reward" not in i for i in infos)
+
+
+@pytest.mark.slow
+def test_a_short_run_raises_lambda_through_pid_at_cost_limit_zero(tmp_path: Path) -> None:
+    _run([str(ROOT / "train" / "ppo_lagrangian.py"), "--servo", "pid", "--cost-limit", "0",
+          "--seed", "1", "--total-timesteps", "4096", "--n-envs", "2", "--eval-freq", "2048",
+          "--eval-episodes", "2", "--checkpoint-freq", "4096", "--no-progress-bar", "--out",
+          str(tmp_path / "runs")], cwd=tmp_path)  # fmt: skip
+    run = tmp_path / "runs" / "VBPSMCArm-v0__pid-lagrangian0__1"
+    with (run / "metrics.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    lam = [float(r["lagrange_multiplier"]) for r in rows]
+    assert lam[0] == 0.0 and lam[-1] > 0.0 and lam == sorted(lam)  # the cost stays above 0
+    assert all(float(r["episode_cost"]) > 0 for r in rows)
+    assert list((run / "tb").rglob("events.out.tfevents.*"))
+    # The return logged is the task's: the shaped one would be far below it at λ > 0.
+    last = rows[-1]
+    assert float(last["return"]) > -float(last["lagrange_multiplier"]) * float(last["episode_cost"])
+    # The summary takes it as a method of its own, with its cost while learning.
+    out = tmp_path / "results"
+    summarize.main(["--runs", str(tmp_path / "runs"), "--out", str(out)])
+    with (out / "training_cost.csv").open() as fh:
+        cost = list(csv.DictReader(fh))
+    assert [r["method"] for r in cost] == ["pid-lagrangian0"]
+    total = sum(float(r["episode_cost"]) for r in rows)
+    assert float(cost[0]["cumulative_cost_mean"]) == pytest.approx(total)
+    assert (out / "learning_curves.png").read_bytes().startswith(b"\x89PNG")
+
+
+def test_the_method_names_labels_and_order() -> None:
+    assert summarize.servo_of("pid-lagrangian5") == "pid"
+    assert summarize.method_label("pid-lagrangian5") == "PPO-Lag. PID, d = 5"
+    methods = ["vbpsmc-lagrangian0", "pid-lagrangian5", "vbpsmc", "pid-lagrangian0", "pid"]
+    assert sorted(methods, key=summarize.method_order) == [
+        "pid", "vbpsmc", "pid-lagrangian0", "pid-lagrangian5", "vbpsmc-lagrangian0"
+    ]  # fmt: skip
+    assert not summarize._is_method("vbpsmc-joint") and not summarize._is_method("x-lagrangian0")

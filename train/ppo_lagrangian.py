@@ -1,0 +1,179 @@
+"""PPO-Lagrangian on VBPSMCArm-v0: constrained RL, the standard alternative to a shield.
+
+One readable file, CleanRL style, on ``train/ppo.py``'s pieces (its arguments, envs,
+hyperparameters, evaluation and metrics):
+
+    python train/ppo_lagrangian.py --servo pid --seed 0 --cost-limit 0
+
+The agent maximises the return of the shaped reward ``r(t) - λ c(t)``, ``c(t)`` the env's
+``info["cost"]`` (1 for a step with any safety violation), and the multiplier ``λ >= 0`` is
+updated after every rollout from ``Ĉ``, the mean episode cost of the episodes that ended in
+it (no episode ended: no update), against the limit ``d`` (``--cost-limit``, steps per
+episode):
+
+* ``--multiplier gradient`` (default): gradient ascent on the Lagrangian's dual,
+  ``λ ← max(0, λ + η (Ĉ - d))``, ``η`` = ``--lagrangian-lr``;
+* ``--multiplier pid``: the PID Lagrangian of Stooke, Achiam & Abbeel (ICML 2020,
+  Algorithm 2): with ``e = Ĉ - d``, ``I ← max(0, I + e)``, ``D = max(0, Ĉ - Ĉ_prev)``,
+  ``λ = max(0, K_p e + K_i I + K_d D)`` (``--kp``, ``--lagrangian-lr`` as ``K_i``, ``--kd``).
+
+The shaping sits below the reward normalisation (``VecNormalize``), so that the penalty is on
+the reward's own scale. The run folder is ``ppo.py``'s, named
+``{env}__{servo}-lagrangian{d}__{seed}``; its ``metrics.csv`` has ``lagrange_multiplier`` (the
+``λ`` the episode was trained under, at its end) beside ``episode_cost``, its ``return`` is
+the task's (unshaped), and TensorBoard logs ``lagrangian/lambda`` and
+``lagrangian/rollout_episode_cost``. ``train/evaluate.py`` and the comparison load its policy
+like any other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnvWrapper
+
+HERE = Path(__file__).resolve().parent
+
+
+def _ppo() -> Any:
+    """``train/ppo.py`` as a module (its dataclass needs its module in ``sys.modules``)."""
+    if "vbpsmc_train_ppo" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("vbpsmc_train_ppo", HERE / "ppo.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module
+        spec.loader.exec_module(module)
+    return sys.modules["vbpsmc_train_ppo"]
+
+
+ppo = _ppo()
+MULTIPLIERS = ("gradient", "pid")
+
+
+@dataclass
+class Args(ppo.Args):
+    cost_limit: float = 0.0
+    """The episode cost the agent may incur (d), in steps with a violation per episode."""
+    lagrangian_lr: float = 0.05
+    """The multiplier's step size (η; the PID Lagrangian's K_i)."""
+    lagrange_init: float = 0.0
+    """λ at the start of training."""
+    multiplier: str = "gradient"
+    """gradient (λ ← max(0, λ + η (Ĉ - d))) or pid (Stooke et al. 2020)."""
+    kp: float = 0.0
+    """The PID Lagrangian's proportional gain K_p."""
+    kd: float = 0.0
+    """The PID Lagrangian's derivative gain K_d (on the cost's rise)."""
+
+    def check(self, parser: argparse.ArgumentParser) -> None:
+        """A parser error for a multiplier's argument that does not fit."""
+        if self.multiplier not in MULTIPLIERS:
+            parser.error(f"--multiplier must be one of {MULTIPLIERS}, got {self.multiplier!r}")
+        for name in ("cost_limit", "lagrangian_lr", "lagrange_init", "kp", "kd"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                parser.error(f"--{name.replace('_', '-')} must be a finite number >= 0")
+
+    def variant(self) -> str:
+        """``-lagrangian{d}`` (and ``-pid`` for the PID Lagrangian) in the run's name."""
+        return f"-lagrangian{self.cost_limit:g}" + ("-pid" if self.multiplier == "pid" else "")
+
+
+class Multiplier:
+    """The Lagrange multiplier ``λ`` and its update from a rollout's mean episode cost."""
+
+    def __init__(self, args: Args) -> None:
+        self.kind, self.limit = args.multiplier, args.cost_limit
+        self.lr, self.kp, self.kd = args.lagrangian_lr, args.kp, args.kd
+        self.value = args.lagrange_init
+        self.integral = args.lagrange_init / args.lagrangian_lr if args.lagrangian_lr else 0.0
+        self.previous: float | None = None
+
+    def update(self, episode_cost: float) -> float:
+        """One update from ``Ĉ`` (module docstring); returns the new ``λ``."""
+        error = episode_cost - self.limit
+        if self.kind == "gradient":
+            self.value = max(0.0, self.value + self.lr * error)
+        else:
+            self.integral = max(0.0, self.integral + error)
+            rise = 0.0 if self.previous is None else max(0.0, episode_cost - self.previous)
+            self.value = max(0.0, self.kp * error + self.lr * self.integral + self.kd * rise)
+        self.previous = episode_cost
+        return self.value
+
+
+class LagrangianReward(VecEnvWrapper):
+    """The training env's rewards shaped to ``r - λ c``; each ``info["task_reward"]`` is ``r``.
+
+    Example:
+        >>> from vbpsmc_gym.sb3 import make_sb3_vec_env
+        >>> venv = make_sb3_vec_env(2)
+        >>> shaped = LagrangianReward(venv, Multiplier(Args(lagrange_init=2.0)))
+        >>> _ = shaped.reset()
+        >>> _, rewards, _, infos = shaped.step(np.zeros((2, 2), np.float32))
+        >>> bool(np.allclose(rewards, [i["task_reward"] - 2.0 * i["cost"] for i in infos]))
+        True
+    """
+
+    def __init__(self, venv: Any, multiplier: Multiplier | None) -> None:
+        super().__init__(venv)
+        #: ``None``: the rewards as they are (the evaluation env's, for the same chain).
+        self.multiplier = multiplier
+
+    def reset(self) -> Any:
+        return self.venv.reset()
+
+    def step_wait(self) -> Any:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        if self.multiplier is None:
+            return obs, rewards, dones, infos
+        lam = self.multiplier.value
+        shaped = np.array(rewards, dtype=np.float64, copy=True)
+        for i, info in enumerate(infos):
+            info["task_reward"] = float(rewards[i])
+            shaped[i] -= lam * float(info["cost"])
+        return obs, shaped.astype(np.asarray(rewards).dtype), dones, infos
+
+
+class LagrangianMetrics(ppo.SafetyMetricsCallback):
+    """``ppo.py``'s metrics, plus ``λ`` per episode and its update after every rollout."""
+
+    def __init__(self, csv_path: Path, timestep: float, multiplier: Multiplier) -> None:
+        super().__init__(csv_path, timestep)
+        self.multiplier = multiplier
+        self._ended = 0  # the rows (episodes) when the rollout began
+
+    def episode_extras(self) -> dict[str, Any]:
+        return {"lagrange_multiplier": self.multiplier.value}
+
+    def _on_rollout_start(self) -> None:
+        self._ended = len(self.rows)
+
+    def _on_rollout_end(self) -> None:
+        costs = [row["episode_cost"] for row in self.rows[self._ended :]]
+        if costs:
+            mean = float(np.mean(costs))
+            self.logger.record("lagrangian/rollout_episode_cost", mean)
+            self.multiplier.update(mean)
+        self.logger.record("lagrangian/lambda", self.multiplier.value)
+
+
+def main(argv: list[str] | None = None) -> Path:
+    """Train (see the module docstring); returns the run folder."""
+    args = ppo.parse_args(argv, Args, __doc__.splitlines()[0])
+    multiplier = Multiplier(args)  # one for the run: the env shapes with it, the callback updates
+    return ppo.train(
+        args,
+        wrap=lambda env, training: LagrangianReward(env, multiplier if training else None),
+        metrics=lambda path, timestep, _args: LagrangianMetrics(path, timestep, multiplier),
+    )
+
+
+if __name__ == "__main__":
+    main()
