@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduce train/results/: 3 servos x 3 seeds of PPO and 3 x 3 of PPO-Lagrangian (through PID
+# Reproduce train/results/: 4 servos x 3 seeds of PPO and 3 x 3 of PPO-Lagrangian (through PID
 # at cost limits 0 and 5, through VB-PSMC at 0; train/ppo_lagrangian.py), 300k steps each, two
 # runs at a time on 2 cores; final evaluation (100 episodes with the training servo), the
 # train-with x deploy-with matrix (20 episodes per cell and seed, faults none and medium;
@@ -13,7 +13,7 @@ RUNS=${1:-runs}
 # One thread per run (torch and the vector env), since two runs share the 2 cores.
 export OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 MUJOCO_GL=egl
 jobs=()
-for servo in pid psmc vbpsmc; do
+for servo in pid psmc vbpsmc vbpsmc_strict; do
   for seed in 0 1 2; do
     jobs+=("train/ppo.py --servo $servo --seed $seed")
   done

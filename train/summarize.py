@@ -77,6 +77,8 @@ def _runs(root: Path) -> list[tuple[str, int, Path]]:
     for d in sorted(root.iterdir()):
         parts = d.name.split("__")
         if len(parts) == 3 and (d / "evaluations.npz").is_file():
+            if parts[0] != "VBPSMCArm-v0":  # the other envs' runs have their own summaries
+                continue
             if not _is_method(parts[1]):  # e.g. vbpsmc-joint: not mixed into task space
                 print(f"skipping {d.name}: the summary covers task-space runs of {SERVO_NAMES}"
                       " and their PPO-Lagrangian (servo-lagrangian{d})")  # fmt: skip
