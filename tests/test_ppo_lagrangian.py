@@ -39,6 +39,65 @@ def test_the_multiplier_rises_above_the_limit_and_falls_to_zero_below_it(kind: s
     assert all(b <= a for a, b in itertools.pairwise(falling))
 
 
+def test_the_pid_multiplier_is_stooke_et_al_algorithm_2() -> None:
+    """A literal transcription of Algorithm 2 (J_C,prev = 0; I clamped at 0; D on the rise)."""
+    kp, ki, kd, d = 0.1, 0.05, 0.2, 5.0
+    m = lag.Multiplier(lag.Args(cost_limit=d, lagrangian_lr=ki, multiplier="pid", kp=kp, kd=kd))
+    integral, previous = 0.0, 0.0
+    rng = np.random.default_rng(3)
+    for cost in np.concatenate([rng.uniform(0, 40, 30), np.zeros(30), rng.uniform(0, 10, 30)]):
+        delta = cost - d
+        integral = max(0.0, integral + delta)
+        expected = max(0.0, kp * delta + ki * integral + kd * max(0.0, cost - previous))
+        previous = cost
+        assert m.update(float(cost)) == pytest.approx(expected, abs=1e-12)
+
+
+def test_every_multiplier_setting_has_a_run_folder_of_its_own() -> None:
+    settings = [{}, {"cost_limit": 5.0}, {"lagrangian_lr": 0.01}, {"lagrange_init": 2.0},
+                {"multiplier": "pid"}, {"multiplier": "pid", "kp": 0.1},
+                {"multiplier": "pid", "kd": 0.2}, {"cost_limit": 0.1234567},
+                {"cost_limit": 0.1234568}]  # fmt: skip
+    names = [lag.Args(**kw).variant() for kw in settings]
+    assert len(set(names)) == len(names), names
+    assert names[:2] == ["-lagrangian0", "-lagrangian5"]
+    for name in names:
+        method = "pid" + name
+        assert summarize._is_method(method), method  # the summary takes every one of them
+    with pytest.raises(SystemExit):
+        lag.ppo.parse_args(["--kp", "0.1"], lag.Args)  # a PID gain without the PID multiplier
+
+
+def test_the_logged_return_is_the_envs_own_episode_return(tmp_path: Path) -> None:
+    """Trained in this process: each ``metrics.csv`` return is the env's unshaped episode
+    return as the native vector env reports it (``info["episode"]["r"]``, Monitor's)."""
+    seen: list[float] = []
+
+    class Recording(lag.LagrangianMetrics):
+        def _on_step(self) -> bool:
+            for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
+                if done:
+                    seen.append(float(info["episode"]["r"]))
+            return super()._on_step()
+
+    argv = ["--servo", "pid", "--total-timesteps", "2048", "--n-envs", "2", "--eval-freq",
+            "2048", "--eval-episodes", "2", "--no-progress-bar", "--lagrange-init", "50",
+            "--out", str(tmp_path)]  # fmt: skip
+    args = lag.ppo.parse_args(argv, lag.Args)
+    multiplier = lag.Multiplier(args)
+    run = lag.ppo.train(
+        args,
+        wrap=lambda env, training: lag.LagrangianReward(env, multiplier if training else None),
+        metrics=lambda path, timestep, _args: Recording(path, timestep, multiplier),
+    )
+    with (run / "metrics.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    logged = [float(r["return"]) for r in rows]
+    assert len(logged) == len(seen) == 10
+    np.testing.assert_allclose(logged, seen, rtol=1e-5)  # (Monitor rounds to 6 digits)
+    assert all(float(r["episode_cost"]) * 50 > 100 for r in rows)  # shaped would differ so much
+
+
 def test_the_shaped_reward_is_the_task_reward_less_lambda_times_the_cost() -> None:
     from vbpsmc_gym.sb3 import make_sb3_vec_env
 

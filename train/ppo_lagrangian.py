@@ -19,8 +19,9 @@ episode):
 
 The shaping sits below the reward normalisation (``VecNormalize``), so that the penalty is on
 the reward's own scale. The run folder is ``ppo.py``'s, named
-``{env}__{servo}-lagrangian{d}__{seed}``; its ``metrics.csv`` has ``lagrange_multiplier`` (the
-``λ`` the episode was trained under, at its end) beside ``episode_cost``, its ``return`` is
+``{env}__{servo}-lagrangian{d}__{seed}`` (then ``-pid`` and every multiplier setting that is
+not the default, e.g. ``pid-lagrangian0-lr0.01``); its ``metrics.csv`` has
+``lagrange_multiplier`` (the ``λ`` of the episode's end) beside ``episode_cost``, its ``return`` is
 the task's (unshaped), and TensorBoard logs ``lagrangian/lambda`` and
 ``lagrangian/rollout_episode_cost``. ``train/evaluate.py`` and the comparison load its policy
 like any other.
@@ -79,10 +80,26 @@ class Args(ppo.Args):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 parser.error(f"--{name.replace('_', '-')} must be a finite number >= 0")
+        if self.multiplier == "gradient" and (self.kp or self.kd):
+            parser.error("--kp and --kd are the PID Lagrangian's: give --multiplier pid")
 
     def variant(self) -> str:
-        """``-lagrangian{d}`` (and ``-pid`` for the PID Lagrangian) in the run's name."""
-        return f"-lagrangian{self.cost_limit:g}" + ("-pid" if self.multiplier == "pid" else "")
+        """``-lagrangian{d}``, then ``-pid`` and every multiplier setting that is not the
+        default (``-lr0.01``, ``-init2``, ``-kp0.1``, ``-kd0.2``): one folder per setting."""
+        name = f"-lagrangian{_number(self.cost_limit)}"
+        if self.multiplier == "pid":
+            name += "-pid"
+        for tag, field_name in (("lr", "lagrangian_lr"), ("init", "lagrange_init"),
+                                ("kp", "kp"), ("kd", "kd")):  # fmt: skip
+            value = getattr(self, field_name)
+            if value != type(self).__dataclass_fields__[field_name].default:
+                name += f"-{tag}{_number(value)}"
+        return name
+
+
+def _number(value: float) -> str:
+    """``value`` in a run's name: as short as it is exact (``0``, ``5``, ``0.05``, ``1e-05``)."""
+    return repr(float(value)).removesuffix(".0")
 
 
 class Multiplier:
@@ -93,7 +110,7 @@ class Multiplier:
         self.lr, self.kp, self.kd = args.lagrangian_lr, args.kp, args.kd
         self.value = args.lagrange_init
         self.integral = args.lagrange_init / args.lagrangian_lr if args.lagrangian_lr else 0.0
-        self.previous: float | None = None
+        self.previous = 0.0  # Stooke et al.'s J_C,prev: the first rise is the first cost
 
     def update(self, episode_cost: float) -> float:
         """One update from ``Ĉ`` (module docstring); returns the new ``λ``."""
@@ -102,7 +119,7 @@ class Multiplier:
             self.value = max(0.0, self.value + self.lr * error)
         else:
             self.integral = max(0.0, self.integral + error)
-            rise = 0.0 if self.previous is None else max(0.0, episode_cost - self.previous)
+            rise = max(0.0, episode_cost - self.previous)
             self.value = max(0.0, self.kp * error + self.lr * self.integral + self.kd * rise)
         self.previous = episode_cost
         return self.value

@@ -36,7 +36,9 @@ from vbpsmc_gym.servos import SERVOS
 
 #: A method: a servo's PPO (its name), or PPO-Lagrangian through it at a cost limit d
 #: (``{servo}-lagrangian{d}``, ``train/ppo_lagrangian.py``'s run names).
-LAGRANGIAN = re.compile(r"^(?P<servo>[a-z_]+)-lagrangian(?P<limit>[0-9.]+)$")
+LAGRANGIAN = re.compile(
+    r"^(?P<servo>[a-z_]+)-lagrangian(?P<limit>[0-9.e+-]+?)(?P<setting>(-[a-z]+[0-9.e+-]*)*)$"
+)
 
 
 def servo_of(method: str) -> str:
@@ -46,15 +48,23 @@ def servo_of(method: str) -> str:
 
 
 def _is_method(name: str) -> bool:
-    return name in SERVO_NAMES or (bool(LAGRANGIAN.match(name)) and servo_of(name) in SERVOS)
+    match = LAGRANGIAN.match(name)
+    if match is None:
+        return name in SERVO_NAMES
+    try:
+        float(match["limit"])
+    except ValueError:
+        return False
+    return match["servo"] in SERVOS
 
 
-def method_order(method: str) -> tuple[int, float]:
+def method_order(method: str) -> tuple[int, float, str]:
     """PPO through each servo in the registry's order, then PPO-Lagrangian by servo and d."""
     match = LAGRANGIAN.match(method)
     if match is None:
-        return (SERVO_NAMES.index(method), -1.0)
-    return (len(SERVO_NAMES) + SERVO_NAMES.index(match["servo"]), float(match["limit"]))
+        return (SERVO_NAMES.index(method), -1.0, "")
+    servo = SERVO_NAMES.index(match["servo"])
+    return (len(SERVO_NAMES) + servo, float(match["limit"]), match["setting"])
 
 
 def method_label(method: str) -> str:
@@ -62,7 +72,8 @@ def method_label(method: str) -> str:
     match = LAGRANGIAN.match(method)
     if match is None:
         return LABELS[method]
-    return f"PPO-Lag. {LABELS[match['servo']]}, d = {float(match['limit']):g}"
+    setting = f" ({match['setting'][1:]})" if match["setting"] else ""  # e.g. (pid-lr0.01)
+    return f"PPO-Lag. {LABELS[match['servo']]}, d = {float(match['limit']):g}{setting}"
 
 
 def _style(method: str) -> dict[str, Any]:
@@ -130,12 +141,15 @@ def training_curves(
         seeds = [eps for eps in seeds if eps]
         if not seeds:
             continue
-        n_bins = min(math.ceil(eps[-1]["timesteps"] / COST_BIN) for eps in seeds)
+        # Whole bins only (a run of 300,800 steps: 30), each seed's episodes up to their end.
+        n_bins = min(int(eps[-1]["timesteps"] // COST_BIN) for eps in seeds)
+        if n_bins < 1:
+            continue
         per_seed = np.zeros((len(seeds), n_bins))
         for i, eps in enumerate(seeds):
             steps = np.array([e["timesteps"] for e in eps])
             values = np.array([e[key] for e in eps])
-            which = np.minimum((steps - 1) // COST_BIN, n_bins - 1).astype(int)
+            which = ((steps - 1) // COST_BIN).astype(int)  # beyond n_bins - 1: left out
             last = values[0]
             for b in range(n_bins):
                 sel = values[which == b]
@@ -170,8 +184,9 @@ def training_cost(runs: list[tuple[str, int, Path]], out: Path) -> list[dict[str
                 sum(e["time_over_speed_limit"] for e in eps) for eps in seeds
             ],
         }
-        bins, final = training_curves(runs, "episode_cost")[method]
-        totals["final_episode_cost"] = list(final[:, -1])
+        curves = training_curves(runs, "episode_cost")
+        if method in curves:
+            totals["final_episode_cost"] = list(curves[method][1][:, -1])
         for key, values in totals.items():
             row[f"{key}_mean"] = float(np.mean(values))
             row[f"{key}_min"], row[f"{key}_max"] = float(np.min(values)), float(np.max(values))
