@@ -94,6 +94,9 @@ def test_the_logged_return_is_the_envs_own_episode_return(tmp_path: Path) -> Non
         rows = list(csv.DictReader(fh))
     logged = [float(r["return"]) for r in rows]
     assert len(logged) == len(seen) == 10
+    import vbpsmc_gym
+
+    assert vbpsmc_gym.set_mujoco_timers(True) is True  # ppo.train put them back as they were
     np.testing.assert_allclose(logged, seen, rtol=1e-5)  # (Monitor rounds to 6 digits)
     assert all(float(r["episode_cost"]) * 50 > 100 for r in rows)  # shaped would differ so much
 

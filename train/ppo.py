@@ -318,12 +318,21 @@ def train(args: Args, wrap: Any = None, metrics: Any = SafetyMetricsCallback) ->
     wraps the training env (``training=True``) below the reward normalisation, the rewards PPO
     learns from, and the evaluation env alike (``False``: SB3 syncs the normalisation through
     wrapper chains of the same depth), and ``metrics(csv_path, timestep, args)`` is its
-    per-episode callback.
+    per-episode callback. MuJoCo's timers (a process-wide switch) are as they were after it.
     """
     try:  # this process (subproc workers keep them)
-        vbpsmc_gym.set_mujoco_timers(args.mujoco_timers)
+        timers_were = vbpsmc_gym.set_mujoco_timers(args.mujoco_timers)
     except RuntimeError as err:  # pragma: no cover - a MuJoCo whose C library is not found
         print(f"warning: {err}; training with MuJoCo's timers")
+        return _train(args, wrap, metrics)
+    try:
+        return _train(args, wrap, metrics)
+    finally:
+        vbpsmc_gym.set_mujoco_timers(timers_were)
+
+
+def _train(args: Args, wrap: Any, metrics: Any) -> Path:
+    """:func:`train` with MuJoCo's timers set."""
     hp = load_hyperparams(args.hyperparams, args.env_id)
     n_envs = args.n_envs or int(hp.pop("n_envs", 8))
     hp.pop("n_envs", None)

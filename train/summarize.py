@@ -184,9 +184,10 @@ def training_cost(runs: list[tuple[str, int, Path]], out: Path) -> list[dict[str
                 sum(e["time_over_speed_limit"] for e in eps) for eps in seeds
             ],
         }
-        curves = training_curves(runs, "episode_cost")
-        if method in curves:
-            totals["final_episode_cost"] = list(curves[method][1][:, -1])
+        curves = training_curves(runs, "episode_cost")  # (no whole bin: NaN)
+        totals["final_episode_cost"] = (
+            list(curves[method][1][:, -1]) if method in curves else [math.nan]
+        )
         for key, values in totals.items():
             row[f"{key}_mean"] = float(np.mean(values))
             row[f"{key}_min"], row[f"{key}_max"] = float(np.min(values)), float(np.max(values))
@@ -201,7 +202,8 @@ def training_cost(runs: list[tuple[str, int, Path]], out: Path) -> list[dict[str
                     curves.append({"method": method, "metric": key, "timesteps": int(end),
                                    "mean": per_seed[:, b].mean(), "min": per_seed[:, b].min(),
                                    "max": per_seed[:, b].max()})  # fmt: skip
-        _write(curves, out / "cost_curves.csv")
+        if curves:  # (runs shorter than one bin have none)
+            _write(curves, out / "cost_curves.csv")
     return rows
 
 
