@@ -118,7 +118,10 @@ def _across(n0, n1, n2, m):  # pragma: no cover - compiled
     return c0 / s, c1 / s, c2 / s
 
 
-@njit(cache=True, inline="always")
+# Not inlined into the dispatch, unlike the other laws: compiled once, and called, its
+# projection's branches would otherwise be compiled into every kernel of the loop anew
+# (docs/speed.md: what that costs a cold start).
+@njit(cache=True)
 def vbpsmc_strict_tick(prm, st, pd, p, out, minv):  # pragma: no cover - compiled
     """One tick of the law (module docstring) for one vector of up to 3 coordinates (l2).
 
