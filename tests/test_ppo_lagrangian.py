@@ -70,7 +70,7 @@ def test_every_multiplier_setting_has_a_run_folder_of_its_own() -> None:
 
 def test_the_logged_return_is_the_envs_own_episode_return(tmp_path: Path) -> None:
     """Trained in this process: each ``metrics.csv`` return is the env's unshaped episode
-    return as the native vector env reports it (``info["episode"]["r"]``, Monitor's)."""
+    return as Monitor reports it (``info["episode"]["r"]``)."""
     seen: list[float] = []
 
     class Recording(lag.LagrangianMetrics):
@@ -82,7 +82,7 @@ def test_the_logged_return_is_the_envs_own_episode_return(tmp_path: Path) -> Non
 
     argv = ["--servo", "pid", "--total-timesteps", "2048", "--n-envs", "2", "--eval-freq",
             "2048", "--eval-episodes", "2", "--no-progress-bar", "--lagrange-init", "50",
-            "--out", str(tmp_path)]  # fmt: skip
+            "--vec-env", "dummy", "--out", str(tmp_path)]  # fmt: skip
     args = lag.ppo.parse_args(argv, lag.Args)
     multiplier = lag.Multiplier(args)
     run = lag.ppo.train(
