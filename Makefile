@@ -33,7 +33,7 @@ step: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m ruff check .
-	$(PY) -m pytest
+	$(PY) -m pytest -n auto --maxprocesses 4 --dist loadgroup
 
 bench: $(STAMP)
 	$(PY) -m vbpsmc_gym.bench

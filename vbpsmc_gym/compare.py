@@ -12,6 +12,10 @@ event schedule), and writes to ``--out``:
 * ``violations.png`` and ``timeseries_{fault}.png`` (speed, servo force and distance to the
   command of one representative episode, all servos overlaid).
 
+The episodes run in a local process pool (``--workers``) or, with ``--backend ray``, as Ray
+tasks on a local instance or a cluster (``--ray-address``; ``docs/distributed.md``): one task
+per servo × event × seed, the same outputs byte for byte.
+
 Policies: ``aggressive`` commands the goal at once and holds it (what an untrained or
 over-eager policy does), ``random`` draws a command uniformly every step, and a path loads a
 stable-baselines3 model zip (``VecNormalize`` statistics beside it, ``vecnormalize.pkl``, are
@@ -21,11 +25,9 @@ applied to observations).
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
 import csv
 import json
 import math
-import multiprocessing as mp
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -34,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from vbpsmc_gym.distributed import BACKENDS, Backend, run_tasks
 from vbpsmc_gym.servos import SERVOS
 
 SERVO_NAMES = tuple(SERVOS)  # every registered law, in the registry's order
@@ -918,7 +921,18 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "(train/evaluate.py passes a run's own)",
     )
     p.add_argument("--out", type=Path, default=Path("out/compare"))
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="processes of the local pool, or CPUs of a local Ray instance")  # fmt: skip
+    p.add_argument(
+        "--backend", default="local", choices=BACKENDS,
+        help="local: a process pool on this machine; ray: one Ray task per servo, event and "
+        "seed (pip install 'vbpsmc-gym[ray]'), the same outputs byte for byte",
+    )  # fmt: skip
+    p.add_argument(
+        "--ray-address", default=None,
+        help="a running Ray cluster to join (host:port of its head, or auto); default: start "
+        "a local instance (--backend ray)",
+    )  # fmt: skip
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     args = p.parse_args(argv)
     _env_defaults(p, args)
@@ -930,6 +944,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error(f"--speed-limit must be positive and finite, got {args.speed_limit}")
     if args.workers < 1:
         p.error("--workers must be at least 1")
+    if args.ray_address is not None and args.backend != "ray":
+        p.error("--ray-address is for --backend ray")
     if args.policy not in POLICIES and not Path(args.policy).is_file():
         p.error(f"--policy must be one of {POLICIES} or an existing SB3 zip")
     # The comparison sets these itself (its own options, and the substeps its metrics need).
@@ -1021,24 +1037,17 @@ def run(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[dict[str, 
     rows: list[dict[str, Any]] = []
     records: dict[str, dict[str, dict[str, np.ndarray]]] = {}
     bar = tqdm(total=len(jobs) * args.episodes, unit="episode", desc="compare")
-    if args.workers > 1:
-        # spawn: safe with torch (SB3 policies) and independent of what the parent imported.
-        with cf.ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn")) as pool:
-            futures = {pool.submit(run_job, job): job for job in jobs}
-            for fut in cf.as_completed(futures):
-                job = futures[fut]
-                job_rows, rec = fut.result()
-                rows += job_rows
-                if rec is not None:
-                    records.setdefault(job.fault, {})[job.servo] = rec
-                bar.update(job.episodes)
-    else:
-        for job in jobs:
-            job_rows, rec = run_job(job)
-            rows += job_rows
-            if rec is not None:
-                records.setdefault(job.fault, {})[job.servo] = rec
-            bar.update(job.episodes)
+    backend = Backend(args.backend, args.workers, args.ray_address)
+    # One task per job: the progress bar follows the finished ones.
+    # An SB3 policy's torch threads too: one per task, whatever the machine's cores.
+    uses_torch = args.policy not in POLICIES
+    for done in run_tasks(run_job, [(job,) for job in jobs], backend, uses_torch=uses_torch):
+        job = jobs[done.index]
+        job_rows, rec = done.result
+        rows += job_rows
+        if rec is not None:
+            records.setdefault(job.fault, {})[job.servo] = rec
+        bar.update(job.episodes)
     bar.close()
     key = {(j.servo, j.fault, j.seed): i for i, j in enumerate(jobs)}
     rows.sort(key=lambda r: (key[(r["servo"], r["fault"], r["seed"])], r["episode"]))

@@ -1,0 +1,233 @@
+"""Where a sweep's tasks run: this machine's process pool, or a Ray cluster.
+
+A sweep here is a list of independent tasks (the comparison's batches of paired episodes,
+``train/sweep.py``'s training runs), each a call of a module-level function on picklable
+arguments. :func:`run_tasks` runs them on a :class:`Backend` and yields each
+:class:`Outcome` as it completes; the callers put the results in the order of the tasks, so
+the outputs do not depend on the backend or on which task finished first.
+
+* ``local``: a ``spawn`` process pool of ``workers // num_cpus`` processes, or this process
+  alone for one worker.
+* ``ray``: one Ray task per task, with ``num_cpus`` reserved for it, so that a cluster packs
+  them by the cores they use. Without an address, Ray starts a local instance of
+  ``workers`` CPUs for the sweep and stops it after; with one (``host:port`` of a running
+  head, or ``auto``), it joins that cluster and leaves it running. Ray's token
+  authentication stays as the cluster has it (on by default since Ray 2.61): a client finds
+  the token where Ray looks for it (``RAY_AUTH_TOKEN``, the file ``RAY_AUTH_TOKEN_PATH``,
+  ``~/.ray/auth_token``); ``docs/distributed.md`` says how the nodes share it.
+
+Ray is an optional dependency (``pip install vbpsmc-gym[ray]``), imported only when the
+``ray`` backend runs: importing :mod:`vbpsmc_gym` never imports it.
+
+Example:
+    >>> from vbpsmc_gym.distributed import Backend, run_tasks
+    >>> outcomes = run_tasks(abs, [(-1,), (2,)], Backend("local", workers=1))
+    >>> sorted((o.index, o.result) for o in outcomes)
+    [(0, 1), (1, 2)]
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import multiprocessing as mp
+import os
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+#: The backends :func:`run_tasks` knows.
+BACKENDS = ("local", "ray")
+
+
+@dataclass(frozen=True)
+class Backend:
+    """Where tasks run.
+
+    Attributes:
+        name: ``local`` or ``ray`` (:data:`BACKENDS`).
+        workers: CPUs of this machine for the tasks: of the local pool, or of the local Ray
+            instance started when ``ray_address`` is None (a cluster has its own).
+        ray_address: a running Ray cluster to join (``host:port`` of its head, or ``auto``);
+            None: start a local instance (``ray`` only).
+    """
+
+    name: str = "local"
+    workers: int = 1
+    ray_address: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.name not in BACKENDS:
+            raise ValueError(f"unknown backend {self.name!r}: one of {BACKENDS}")
+        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
+            raise ValueError(f"workers must be a positive integer, got {self.workers!r}")
+        if self.ray_address is not None and self.name != "ray":
+            raise ValueError("ray_address is for the ray backend")
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """A finished task: its index in the list of tasks, its result or the error it raised."""
+
+    index: int
+    result: Any = None
+    error: BaseException | None = None
+
+
+@contextlib.contextmanager
+def pinned_threads(num_cpus: int, torch_too: bool = False) -> Iterator[None]:
+    """Limit this process's numba (and torch) threads to a task's ``num_cpus``, then restore.
+
+    A task then uses the cores it reserved, and its result does not depend on how many cores
+    its machine has (torch's reductions split their work by thread count). ``torch_too``:
+    for tasks that use torch (importing it costs a process more than a second, so the others
+    leave it alone).
+    """
+    import numba
+
+    numba_threads = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(num_cpus, numba.config.NUMBA_NUM_THREADS)))
+    torch = None
+    if torch_too:
+        import torch
+
+        torch_threads = torch.get_num_threads()
+        torch.set_num_threads(num_cpus)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(numba_threads)
+        if torch is not None:
+            torch.set_num_threads(torch_threads)
+
+
+def _call(fn: Callable[..., Any], args: tuple[Any, ...], num_cpus: int, torch_too: bool) -> Any:
+    """One task, its threads pinned (in this process, a pool process or a Ray worker)."""
+    with pinned_threads(num_cpus, torch_too):
+        return fn(*args)
+
+
+def run_tasks(
+    fn: Callable[..., Any],
+    tasks: Sequence[tuple[Any, ...]],
+    backend: Backend,
+    num_cpus: int = 1,
+    fresh_process: bool = False,
+    capture_errors: bool = False,
+    uses_torch: bool = False,
+) -> Iterator[Outcome]:
+    """``fn(*task)`` for every task on ``backend``, yielding each outcome as it completes.
+
+    Args:
+        fn: a module-level function (a pool process or Ray worker imports it by name).
+        tasks: the argument tuples, one per task.
+        backend: where to run them.
+        num_cpus: cores each task uses (its threads are pinned to it) and reserves on Ray.
+        fresh_process: one process per task (long tasks, e.g. training runs, that should
+            not share a process's state); else processes take one task after another.
+        capture_errors: yield a task's exception in its outcome and go on with the others;
+            else the first error is raised (after the pool stops).
+        uses_torch: the tasks use torch: its threads are pinned too.
+
+    Yields:
+        One :class:`Outcome` per task, in the order they finish.
+    """
+    if isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 1:
+        raise ValueError(f"num_cpus must be a positive integer, got {num_cpus!r}")
+    runner = _ray_tasks if backend.name == "ray" else _local_tasks
+    for outcome in runner(fn, tasks, backend, num_cpus, fresh_process, uses_torch):
+        if outcome.error is not None and not capture_errors:
+            raise outcome.error
+        yield outcome
+
+
+def _local_tasks(
+    fn: Callable[..., Any],
+    tasks: Sequence[tuple[Any, ...]],
+    backend: Backend,
+    num_cpus: int,
+    fresh_process: bool,
+    uses_torch: bool,
+) -> Iterator[Outcome]:
+    processes = min(len(tasks), max(1, backend.workers // num_cpus))
+    if processes <= 1:  # this process (no pool: a traceback to the point, a debugger works)
+        for i, args in enumerate(tasks):
+            try:
+                yield Outcome(i, _call(fn, args, num_cpus, uses_torch))
+            except Exception as err:  # handed to the caller
+                yield Outcome(i, error=err)
+        return
+    # spawn: safe with torch (SB3 policies) and independent of what the parent imported.
+    with cf.ProcessPoolExecutor(
+        processes,
+        mp_context=mp.get_context("spawn"),
+        max_tasks_per_child=1 if fresh_process else None,
+    ) as pool:
+        futures = {
+            pool.submit(_call, fn, args, num_cpus, uses_torch): i for i, args in enumerate(tasks)
+        }
+        try:
+            for fut in cf.as_completed(futures):
+                err = fut.exception()
+                yield Outcome(futures[fut], None if err else fut.result(), err)
+        finally:  # an interrupted or failed sweep: no new tasks start
+            for fut in futures:
+                fut.cancel()
+
+
+def _ray_tasks(
+    fn: Callable[..., Any],
+    tasks: Sequence[tuple[Any, ...]],
+    backend: Backend,
+    num_cpus: int,
+    fresh_process: bool,
+    uses_torch: bool,
+) -> Iterator[Outcome]:
+    try:
+        import ray
+    except ImportError as err:
+        raise RuntimeError("the ray backend needs Ray: pip install 'vbpsmc-gym[ray]'") from err
+    started = not ray.is_initialized()
+    if started:
+        init: dict[str, Any] = {"include_dashboard": False, "configure_logging": False}
+        if backend.ray_address is None:  # a new instance, even beside a running cluster
+            init.update(address="local", num_cpus=backend.workers)
+        else:
+            init["address"] = backend.ray_address
+        # The workers inherit this process's environment (MUJOCO_GL, numba's cache folder).
+        init["runtime_env"] = {"env_vars": _worker_env()}
+        ray.init(**init)
+    try:
+        remote = ray.remote(num_cpus=num_cpus, max_calls=1 if fresh_process else 0)(_call)
+        pending = {remote.remote(fn, args, num_cpus, uses_torch): i for i, args in enumerate(tasks)}
+        try:
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                i = pending.pop(done[0])
+                try:
+                    yield Outcome(i, ray.get(done[0]))
+                except ray.exceptions.RayTaskError as err:
+                    yield Outcome(i, error=_cause(err))
+                except ray.exceptions.RayError as err:  # a worker or node lost
+                    yield Outcome(i, error=err)
+        finally:  # an interrupted or failed sweep: nothing left running on the cluster
+            for ref in pending:
+                ray.cancel(ref, force=True)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _cause(err: Any) -> BaseException:
+    """The task's own exception inside Ray's wrapper (its type, for the caller's report)."""
+    try:
+        cause = err.as_instanceof_cause()
+    except Exception:  # one Ray cannot rebuild: its wrapper
+        return err
+    return cause if isinstance(cause, BaseException) else err
+
+
+def _worker_env() -> dict[str, str]:
+    """The environment variables a Ray worker takes from the driver."""
+    names = ("MUJOCO_GL", "NUMBA_CACHE_DIR", "PYTHONHASHSEED")
+    return {k: os.environ[k] for k in names if k in os.environ}
