@@ -7,24 +7,20 @@ only they can read, and run every Ray test in one pytest-xdist worker (one head)
 
 from __future__ import annotations
 
-import contextlib
 import importlib.util
 import json
 import os
 import secrets
 import shutil
-import signal
-import socket
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import pytest
 
 from vbpsmc_gym import compare
-from vbpsmc_gym.distributed import Backend, run_tasks
+from vbpsmc_gym.distributed import Backend, local_ray_head, run_tasks
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.xdist_group("ray")
@@ -75,12 +71,6 @@ RUN_FILES = (
 )
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def ray_token() -> Path:
     """A fresh token file, readable by this user only; clients and the head read it."""
@@ -99,60 +89,8 @@ def ray_token() -> Path:
 @pytest.fixture(scope="module")
 def ray_head(ray_token: Path) -> str:
     """A Ray head on 127.0.0.1 with two CPUs, in its own process group; its address."""
-    temp = Path(tempfile.mkdtemp(prefix="ray-", dir="/tmp"))  # short: Ray's socket paths
-    port = _free_port()
-    log = (temp / "head.log").open("w")
-    head = subprocess.Popen(
-        [
-            str(Path(sys.executable).parent / "ray"),
-            "start",
-            "--head",
-            "--block",
-            "--node-ip-address",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--num-cpus",
-            "2",
-            "--include-dashboard",
-            "false",
-            # Ports of its own: a Ray of the user's on this machine keeps its defaults.
-            "--ray-client-server-port",
-            str(_free_port()),
-            "--dashboard-agent-listen-port",
-            str(_free_port()),
-            "--dashboard-port",
-            str(_free_port()),
-            "--disable-usage-stats",
-            "--temp-dir",
-            str(temp),
-        ],
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,
-    )
-    try:
-        deadline = time.monotonic() + 120
-        while "Ray runtime started" not in (temp / "head.log").read_text():
-            if head.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(
-                    f"the Ray head did not start:\n{(temp / 'head.log').read_text()}"
-                )
-            time.sleep(0.5)
-        yield f"127.0.0.1:{port}"
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(head.pid, signal.SIGTERM)
-        try:
-            head.wait(timeout=5)
-            time.sleep(1)  # its children's exit
-        except subprocess.TimeoutExpired:
-            pass
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(head.pid, signal.SIGKILL)  # whatever of the group is left
-        head.wait()
-        log.close()
-        shutil.rmtree(temp, ignore_errors=True)
+    with local_ray_head(num_cpus=2) as address:
+        yield address
 
 
 def _no_local_pool(*args, **kwargs):

@@ -32,8 +32,16 @@ import concurrent.futures as cf
 import contextlib
 import multiprocessing as mp
 import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 #: The backends :func:`run_tasks` knows.
@@ -231,3 +239,55 @@ def _worker_env() -> dict[str, str]:
     """The environment variables a Ray worker takes from the driver."""
     names = ("MUJOCO_GL", "NUMBA_CACHE_DIR", "PYTHONHASHSEED")
     return {k: os.environ[k] for k in names if k in os.environ}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def local_ray_head(num_cpus: int, startup_s: float = 120.0) -> Iterator[str]:
+    """A Ray head on this machine, for tests and measurements; yields its address.
+
+    ``ray start --head --block`` advertising 127.0.0.1, on free ports of its own (a Ray of
+    the user's keeps its defaults), in a process group of its own that is stopped on exit
+    (SIGTERM, then SIGKILL for what is left), with its session folder removed. Token
+    authentication is as the environment says (on by default): the head and its clients
+    read the same ``RAY_AUTH_TOKEN_PATH``. Ray's own servers listen on every interface of
+    the machine; 127.0.0.1 is the address they are reached at.
+
+    Args:
+        num_cpus: the CPUs the head offers to tasks.
+        startup_s: how long to wait for it to start before raising ``RuntimeError``.
+    """
+    temp = Path(tempfile.mkdtemp(prefix="ray-", dir="/tmp"))  # short: Ray's socket paths
+    port = _free_port()
+    ports = {"--port": port}
+    for flag in ("--ray-client-server-port", "--dashboard-agent-listen-port", "--dashboard-port"):
+        ports[flag] = _free_port()
+    argv = [str(Path(sys.executable).parent / "ray"), "start", "--head", "--block",
+            "--node-ip-address", "127.0.0.1", "--num-cpus", str(num_cpus),
+            "--include-dashboard", "false", "--disable-usage-stats", "--temp-dir", str(temp),
+            *(f"{flag}={value}" for flag, value in ports.items())]  # fmt: skip
+    log_path = temp / "head.log"
+    with log_path.open("w") as log:
+        head = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + startup_s
+        while "Ray runtime started" not in log_path.read_text():
+            if head.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"the Ray head did not start:\n{log_path.read_text()}")
+            time.sleep(0.5)
+        yield f"127.0.0.1:{port}"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(head.pid, signal.SIGTERM)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            head.wait(timeout=5)
+        time.sleep(1)  # (its children's exit)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(head.pid, signal.SIGKILL)
+        head.wait()
+        shutil.rmtree(temp, ignore_errors=True)
