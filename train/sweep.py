@@ -96,6 +96,13 @@ class Stages:
     matrix_episodes: int = 20
     force: bool = False
 
+    def evaluations(self, servo: str) -> list[tuple[str, tuple[str, ...], tuple[str, ...], int]]:
+        """(folder, servos, faults, episodes) of each evaluation of a run through ``servo``."""
+        return [
+            ("eval_final", (servo,), ("none",), self.final_episodes),
+            ("eval_matrix", self.matrix_servos, self.matrix_faults, self.matrix_episodes),
+        ]
+
 
 def plan(args: argparse.Namespace, extra: list[str]) -> list[Run]:
     """The runs of the sweep, one per distinct run folder, in the order of the arguments.
@@ -181,44 +188,14 @@ def _stages(run: Run, stages: Stages, args: Any, run_dir: Path) -> list[str]:
         )
     if args.env_id != ARM:  # the evaluations are the arm's comparison
         return done
-    evaluate = script("evaluate").main
-    common = ["--workers", "1", "--no-plots"]
-    if stages.final_episodes:
-        out = run_dir / "eval_final"
-        if fresh or not (out / "report.md").is_file():
-            evaluate(
-                [
-                    str(run_dir),
-                    "--servos",
-                    args.servo,
-                    "--faults",
-                    "none",
-                    "--episodes",
-                    str(stages.final_episodes),
-                    "--out",
-                    str(out),
-                    *common,
-                ]
-            )
-            done.append("eval_final")
-    if stages.matrix_episodes:
-        out = run_dir / "eval_matrix"
-        if fresh or not (out / "report.md").is_file():
-            evaluate(
-                [
-                    str(run_dir),
-                    "--servos",
-                    *stages.matrix_servos,
-                    "--faults",
-                    *stages.matrix_faults,
-                    "--episodes",
-                    str(stages.matrix_episodes),
-                    "--out",
-                    str(out),
-                    *common,
-                ]
-            )
-            done.append("eval_matrix")
+    for folder, servos, faults, episodes in stages.evaluations(args.servo):
+        out = run_dir / folder
+        if episodes and (fresh or not (out / "report.md").is_file()):
+            script("evaluate").main(
+                [str(run_dir), "--servos", *servos, "--faults", *faults, "--episodes",
+                 str(episodes), "--out", str(out), "--workers", "1", "--no-plots"]
+            )  # fmt: skip
+            done.append(folder)
     return done
 
 

@@ -142,26 +142,36 @@ def run_tasks(
     """
     if isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 1:
         raise ValueError(f"num_cpus must be a positive integer, got {num_cpus!r}")
+    batch = _Batch(fn, tuple(tasks), num_cpus, fresh_process, uses_torch)
     runner = _ray_tasks if backend.name == "ray" else _local_tasks
-    for outcome in runner(fn, tasks, backend, num_cpus, fresh_process, uses_torch):
+    for outcome in runner(batch, backend):
         if outcome.error is not None and not capture_errors:
             raise outcome.error
         yield outcome
 
 
-def _local_tasks(
-    fn: Callable[..., Any],
-    tasks: Sequence[tuple[Any, ...]],
-    backend: Backend,
-    num_cpus: int,
-    fresh_process: bool,
-    uses_torch: bool,
-) -> Iterator[Outcome]:
-    processes = min(len(tasks), max(1, backend.workers // num_cpus))
+@dataclass(frozen=True)
+class _Batch:
+    """The tasks of one :func:`run_tasks` call and how each runs."""
+
+    fn: Callable[..., Any]
+    tasks: tuple[tuple[Any, ...], ...]
+    num_cpus: int
+    fresh_process: bool
+    uses_torch: bool
+
+    def calls(self) -> Iterator[tuple[int, tuple[Any, ...]]]:
+        """Each task's index and the arguments of :func:`_call` for it."""
+        for i, args in enumerate(self.tasks):
+            yield i, (self.fn, args, self.num_cpus, self.uses_torch)
+
+
+def _local_tasks(batch: _Batch, backend: Backend) -> Iterator[Outcome]:
+    processes = min(len(batch.tasks), max(1, backend.workers // batch.num_cpus))
     if processes <= 1:  # this process (no pool: a traceback to the point, a debugger works)
-        for i, args in enumerate(tasks):
+        for i, call in batch.calls():
             try:
-                yield Outcome(i, _call(fn, args, num_cpus, uses_torch))
+                yield Outcome(i, _call(*call))
             except Exception as err:  # handed to the caller
                 yield Outcome(i, error=err)
         return
@@ -169,11 +179,9 @@ def _local_tasks(
     with cf.ProcessPoolExecutor(
         processes,
         mp_context=mp.get_context("spawn"),
-        max_tasks_per_child=1 if fresh_process else None,
+        max_tasks_per_child=1 if batch.fresh_process else None,
     ) as pool:
-        futures = {
-            pool.submit(_call, fn, args, num_cpus, uses_torch): i for i, args in enumerate(tasks)
-        }
+        futures = {pool.submit(_call, *call): i for i, call in batch.calls()}
         try:
             for fut in cf.as_completed(futures):
                 err = fut.exception()
@@ -183,14 +191,7 @@ def _local_tasks(
                 fut.cancel()
 
 
-def _ray_tasks(
-    fn: Callable[..., Any],
-    tasks: Sequence[tuple[Any, ...]],
-    backend: Backend,
-    num_cpus: int,
-    fresh_process: bool,
-    uses_torch: bool,
-) -> Iterator[Outcome]:
+def _ray_tasks(batch: _Batch, backend: Backend) -> Iterator[Outcome]:
     try:
         import ray
     except ImportError as err:
@@ -206,8 +207,9 @@ def _ray_tasks(
         init["runtime_env"] = {"env_vars": _worker_env()}
         ray.init(**init)
     try:
-        remote = ray.remote(num_cpus=num_cpus, max_calls=1 if fresh_process else 0)(_call)
-        pending = {remote.remote(fn, args, num_cpus, uses_torch): i for i, args in enumerate(tasks)}
+        calls = 1 if batch.fresh_process else 0  # (0: a worker takes any number of tasks)
+        remote = ray.remote(num_cpus=batch.num_cpus, max_calls=calls)(_call)
+        pending = {remote.remote(*call): i for i, call in batch.calls()}
         try:
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=1)
