@@ -46,3 +46,14 @@ def pre_shield_state(env: Any) -> dict[str, Any]:
     state["_model_file"] = ""
     del state["_timestep"]
     return state
+
+
+def touch_then_sleep(path: str, seconds: float, fail: bool) -> None:
+    """A task of the local pool's tests: mark that it started, then fail or take a while."""
+    import time
+    from pathlib import Path
+
+    Path(path).touch()
+    if fail:
+        raise ValueError(f"task {Path(path).name} failed")
+    time.sleep(seconds)

@@ -15,6 +15,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -162,6 +163,8 @@ def test_compare_on_a_local_ray_instance_writes_the_same(
     compare.run(compare.parse_args([*COMPARE, "--workers", "1", "--out", str(tmp_path / "one")]))
     monkeypatch.setattr("vbpsmc_gym.distributed._local_tasks", _no_local_pool)
     monkeypatch.setenv("HOME", str(tmp_path))  # the instance's token is the test's, not ~/.ray's
+    session = Path(tempfile.mkdtemp(prefix="ray-", dir="/tmp"))  # (short: Ray's socket paths)
+    monkeypatch.setenv("RAY_TMPDIR", str(session))  # its session folder, removed below
     compare.run(
         compare.parse_args(
             [*COMPARE, "--backend", "ray", "--workers", "2", "--out", str(tmp_path / "ray")]
@@ -171,6 +174,7 @@ def test_compare_on_a_local_ray_instance_writes_the_same(
         tmp_path / "one", tmp_path / "ray", ("episodes.csv", "summary.csv", "report.md")
     )
     assert not (tmp_path / ".ray").exists()
+    shutil.rmtree(session, ignore_errors=True)
 
 
 def test_a_client_without_the_token_is_refused(ray_head: str, tmp_path: Path) -> None:
@@ -260,15 +264,76 @@ def test_a_failed_run_is_reported_the_others_complete_and_a_rerun_skips_them(
     assert trained == ["pid"]
     assert (tmp_path / "runs/VBPSMCArm-v0__vbpsmc__0/metrics.csv").stat().st_mtime_ns == metrics
 
-    # A complete run is not reused for other arguments; --force retrains it.
+    # Collected elsewhere (another folder), the complete runs are still theirs.
+    shutil.copytree(tmp_path / "runs", tmp_path / "moved")
+    moved = [a if a != str(tmp_path / "runs") else str(tmp_path / "moved") for a in argv]
+    trained.clear()
+    assert sweep.main(moved) == 0
+    assert capsys.readouterr().out.count("complete already") == 2
+    # Another evaluation is done again, without training.
+    more = [a if a != "--final-episodes" else "--final-episodes" for a in moved]
+    more[more.index("--final-episodes") + 1] = "3"
+    assert sweep.main(more) == 0
+    assert "VBPSMCArm-v0__vbpsmc__0: eval_final\n" in capsys.readouterr().out
+    assert trained == []
+
+    # A complete run is not reused for other settings; --force retrains it, and a forced
+    # run that fails leaves no complete folder behind.
     other = [a if a != "512" else "768" for a in argv]
     assert sweep.main(other) == 1
-    assert "holds a complete run trained with other arguments" in capsys.readouterr().out
+    assert "holds a complete run trained with other settings" in capsys.readouterr().out
+    failing.add("vbpsmc")
+    assert sweep.main([*other[: other.index("--")], "--force", *RUN_ARGS]) == 1
+    assert not sweep.complete(tmp_path / "runs/VBPSMCArm-v0__vbpsmc__0")
+    failing.clear()
     trained.clear()
-    assert sweep.main([*other[: other.index("--")], "--force", *RUN_ARGS]) == 0
-    assert sorted(trained) == ["pid", "vbpsmc"]
-    saved = json.loads((tmp_path / "runs/VBPSMCArm-v0__pid__0/args.json").read_text())
+    assert sweep.main(other) == 0
+    out = capsys.readouterr().out
+    assert "VBPSMCArm-v0__pid__0: complete already" in out
+    assert trained == ["vbpsmc"]
+    saved = json.loads((tmp_path / "runs/VBPSMCArm-v0__vbpsmc__0/args.json").read_text())
     assert saved["total_timesteps"] == 768
+
+
+@pytest.mark.slow
+def test_a_failed_run_on_ray_is_reported_and_relative_paths_are_the_drivers(
+    ray_head: str, tmp_path: Path
+) -> None:
+    hyperparams = (ROOT / "train" / "hyperparams" / "ppo.yml").read_text()
+    arm = hyperparams[hyperparams.index("VBPSMCArm-v0:") : hyperparams.index("# Gymnasium's")]
+    (tmp_path / "arm_only.yml").write_text(arm)  # nothing for VBPSMCReacher-v0: its run fails
+    proc = _sweep(
+        ["--servos", "pid", "--env-id", "VBPSMCArm-v0", "VBPSMCReacher-v0", "--total-timesteps",
+         "256", "--final-episodes", "0", "--matrix-episodes", "0", "--out", "runs",
+         "--results", "results", "--backend", "ray", "--ray-address", ray_head, "--",
+         "--hyperparams", "arm_only.yml", "--n-envs", "2", "--eval-freq", "100000"],
+        tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    assert "VBPSMCArm-v0__pid__0: trained" in proc.stdout
+    assert "VBPSMCReacher-v0__pid__0 FAILED (ppo.py --env-id VBPSMCReacher-v0" in proc.stdout
+    assert "KeyError: 'VBPSMCReacher-v0' (traceback:" in proc.stdout  # the task's own error
+    assert "no summary" in proc.stdout and not (tmp_path / "results").exists()
+
+
+def test_a_task_that_exits_fails_and_a_fresh_process_is_one_per_task() -> None:
+    outcomes = list(run_tasks(sys.exit, [(3,)], Backend(), capture_errors=True))
+    assert isinstance(outcomes[0].error, RuntimeError)
+    assert "exited with status 3" in str(outcomes[0].error)
+    pids = [o.result for o in run_tasks(os.getpid, [()] * 3, Backend(workers=2),
+                                        fresh_process=True)]  # fmt: skip
+    assert len(set(pids)) == 3 and os.getpid() not in pids
+
+
+def test_an_error_stops_the_local_pool(tmp_path: Path) -> None:
+    from helpers import touch_then_sleep
+
+    tasks = [(str(tmp_path / str(i)), 0.0 if i == 0 else 2.0, i == 0) for i in range(6)]
+    start = time.monotonic()
+    with pytest.raises(ValueError, match="task 0"):
+        list(run_tasks(touch_then_sleep, tasks, Backend(workers=2)))
+    assert time.monotonic() - start < 10  # not the 5 x 2 s of the others
+    assert len(list(tmp_path.iterdir())) <= 2  # the failing task and the one beside it
 
 
 def test_a_sweep_plans_one_run_per_folder_and_refuses_bad_arguments(

@@ -331,8 +331,12 @@ def train(args: Args, wrap: Any = None, metrics: Any = SafetyMetricsCallback) ->
         vbpsmc_gym.set_mujoco_timers(timers_were)
 
 
-def _train(args: Args, wrap: Any, metrics: Any) -> Path:
-    """:func:`train` with MuJoCo's timers set."""
+def resolve(args: Args) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The run's settings: PPO's keywords, and all of them as ``args.json`` records them.
+
+    From the hyperparameter file, where ``args`` leaves them out (``n_envs``,
+    ``total_timesteps``); the record (``"resolved"``) also has the env's keywords.
+    """
     hp = load_hyperparams(args.hyperparams, args.env_id)
     n_envs = args.n_envs or int(hp.pop("n_envs", 8))
     hp.pop("n_envs", None)
@@ -340,28 +344,28 @@ def _train(args: Args, wrap: Any, metrics: Any) -> Path:
     hp.pop("n_timesteps", None)
     normalize = bool(hp.pop("normalize", False))
     policy = hp.pop("policy", "MlpPolicy")
+    resolved = {
+        "n_envs": n_envs,
+        "total_timesteps": total,
+        "normalize": normalize,
+        "policy": policy,
+        "eval_envs": args.eval_envs or args.eval_episodes,
+        "env_kwargs": env_kwargs_of(args),
+        **hp,
+    }
+    return hp, resolved
 
-    n_eval = args.eval_envs or args.eval_episodes
-    env_kwargs = env_kwargs_of(args)
+
+def _train(args: Args, wrap: Any, metrics: Any) -> Path:
+    """:func:`train` with MuJoCo's timers set."""
+    hp, resolved = resolve(args)
+    n_envs, total = resolved["n_envs"], resolved["total_timesteps"]
+    normalize, policy = resolved["normalize"], resolved["policy"]
+    n_eval, env_kwargs = resolved["eval_envs"], resolved["env_kwargs"]
     run_dir = args.out / run_name(args)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "args.json").write_text(
-        json.dumps(
-            {
-                **dataclasses.asdict(args),
-                "resolved": {
-                    "n_envs": n_envs,
-                    "total_timesteps": total,
-                    "normalize": normalize,
-                    "policy": policy,
-                    "eval_envs": n_eval,
-                    "env_kwargs": env_kwargs,
-                    **hp,
-                },
-            },
-            indent=2,
-            default=str,
-        )
+        json.dumps({**dataclasses.asdict(args), "resolved": resolved}, indent=2, default=str)
     )
     venv = make_venv(args.env_id, args.vec_env, n_envs, args.seed, env_kwargs)
     timer = EnvTimer(venv)

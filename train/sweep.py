@@ -32,17 +32,21 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import importlib.util
 import json
 import os
+import shutil
 import sys
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
+
+import vbpsmc_gym  # noqa: F401 - registers the envs
 from vbpsmc_gym.compare import laws_for
-from vbpsmc_gym.distributed import BACKENDS, Backend, run_tasks
+from vbpsmc_gym.distributed import BACKENDS, Backend, call_script, load_script, run_tasks
+from vbpsmc_gym.faults import PRESETS, WRAPPERS
 from vbpsmc_gym.servos import SERVOS
 
 HERE = Path(__file__).resolve().parent
@@ -54,18 +58,8 @@ UNSHIELDED = ("Reacher-v5", "Pusher-v5")
 
 
 def script(name: str) -> Any:
-    """``train/{name}.py`` as a module, loaded once per process.
-
-    The names are those ``train/ppo_lagrangian.py`` gives them (its ``Args`` subclasses
-    ``ppo.py``'s, which must then be one class).
-    """
-    key = f"vbpsmc_train_{name}"
-    if key not in sys.modules:
-        spec = importlib.util.spec_from_file_location(key, HERE / f"{name}.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[key] = module
-        spec.loader.exec_module(module)
-    return sys.modules[key]
+    """``train/{name}.py`` as a module, loaded once per process."""
+    return load_script(HERE / f"{name}.py")
 
 
 @dataclass(frozen=True)
@@ -95,6 +89,9 @@ class Stages:
     matrix_faults: tuple[str, ...] = ("none", "medium")
     matrix_episodes: int = 20
     force: bool = False
+    #: The driver's working folder: a run's relative paths (``-- --hyperparams my.yml``) mean
+    #: the same in a pool process or a Ray worker, which starts elsewhere.
+    cwd: str = "."
 
     def evaluations(self, servo: str) -> list[tuple[str, tuple[str, ...], tuple[str, ...], int]]:
         """(folder, servos, faults, episodes) of each evaluation of a run through ``servo``."""
@@ -146,22 +143,47 @@ def complete(run_dir: Path) -> bool:
     return (run_dir / "timing.json").is_file() and (run_dir / "model.zip").is_file()
 
 
+#: ``args.json`` fields that do not change what a run trains (the folder it is in, the
+#: hyperparameter file's path: its values are compared instead, in ``resolved``).
+NOT_COMPARED = ("out", "progress_bar", "hyperparams")
+
+
+def _settings(args: Any, resolved: dict[str, Any]) -> dict[str, Any]:
+    record = json.loads(json.dumps({**args, "resolved": resolved}, default=str))
+    return {k: v for k, v in record.items() if k not in NOT_COMPARED}
+
+
 def _same_args(run: Run, run_dir: Path) -> bool:
-    """Whether the complete run in ``run_dir`` was trained with ``run``'s arguments."""
+    """Whether the complete run in ``run_dir`` was trained with ``run``'s settings.
+
+    Its arguments and the hyperparameters they resolve to, wherever the folder and the
+    hyperparameter file lie (a run folder collected from a cluster node is reused).
+    """
     saved = json.loads((run_dir / "args.json").read_text())
-    saved.pop("resolved", None)
-    wanted = json.loads(json.dumps(dataclasses.asdict(run.args()), default=str))
-    return saved == wanted
+    args = run.args()
+    _, resolved = script("ppo").resolve(args)
+    wanted = _settings(dataclasses.asdict(args), resolved)
+    return _settings(saved, saved.pop("resolved", {})) == wanted
+
+
+def execute_task(run: dict[str, Any], stages: dict[str, Any]) -> list[str]:
+    """:func:`execute` from plain data (the task of ``distributed.call_script``)."""
+    return execute(Run(**run), Stages(**stages))
 
 
 def execute(run: Run, stages: Stages) -> list[str]:
     """Train and evaluate one run (in a worker); returns what it did, e.g. ``["trained"]``.
 
-    Its output (and progress bars) go to the run folder's ``sweep.log``, with the traceback
-    if it fails.
+    A run trains afresh in an emptied folder (an interrupted or forced one leaves nothing
+    stale behind). Its output (and progress bars) go to the run folder's ``sweep.log``, with
+    the traceback if it fails.
     """
+    os.chdir(stages.cwd)
     args = run.args()
     run_dir = args.out / run.name()
+    fresh = stages.force or not complete(run_dir)
+    if fresh and run_dir.exists():
+        shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     with (
         (run_dir / "sweep.log").open("a") as log,
@@ -169,33 +191,44 @@ def execute(run: Run, stages: Stages) -> list[str]:
         contextlib.redirect_stderr(log),
     ):
         try:
-            return _stages(run, stages, args, run_dir)
+            return _stages(run, stages, args, run_dir, fresh)
         except BaseException:
             log.write(traceback.format_exc())
             raise
 
 
-def _stages(run: Run, stages: Stages, args: Any, run_dir: Path) -> list[str]:
+def _stages(run: Run, stages: Stages, args: Any, run_dir: Path, fresh: bool) -> list[str]:
     done = []
-    fresh = stages.force or not complete(run_dir)
     if fresh:
         script(run.script).main(list(run.argv))
         done.append("trained")
     elif not _same_args(run, run_dir):
         raise RuntimeError(
-            f"{run_dir} holds a complete run trained with other arguments than "
+            f"{run_dir} holds a complete run trained with other settings than "
             f"{' '.join(run.argv)}: --force retrains it, or give another --out"
         )
     if args.env_id != ARM:  # the evaluations are the arm's comparison
         return done
     for folder, servos, faults, episodes in stages.evaluations(args.servo):
         out = run_dir / folder
-        if episodes and (fresh or not (out / "report.md").is_file()):
-            script("evaluate").main(
-                [str(run_dir), "--servos", *servos, "--faults", *faults, "--episodes",
-                 str(episodes), "--out", str(out), "--workers", "1", "--no-plots"]
-            )  # fmt: skip
-            done.append(folder)
+        # An evaluation is done when its report is there for the same servos, events and
+        # episodes (another --matrix-* redoes it).
+        spec = {"servos": list(servos), "faults": list(faults), "episodes": episodes}
+        record = out / "sweep.json"
+        if not episodes or (
+            (out / "report.md").is_file()
+            and record.is_file()
+            and json.loads(record.read_text()) == spec
+        ):
+            continue
+        if out.exists():
+            shutil.rmtree(out)
+        script("evaluate").main(
+            [str(run_dir), "--servos", *servos, "--faults", *faults, "--episodes",
+             str(episodes), "--out", str(out), "--workers", "1", "--no-plots"]
+        )  # fmt: skip
+        record.write_text(json.dumps(spec) + "\n")
+        done.append(folder)
     return done
 
 
@@ -233,7 +266,8 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, list[
         "--final-episodes", type=int, default=100, help="episodes of eval_final/ (0: none)"
     )
     p.add_argument("--matrix-servos", nargs="+", default=list(MATRIX_SERVOS), choices=list(SERVOS))
-    p.add_argument("--matrix-faults", nargs="+", default=["none", "medium"])
+    p.add_argument("--matrix-faults", nargs="+", default=["none", "medium"],
+                   choices=sorted({*WRAPPERS, *PRESETS}))  # fmt: skip
     p.add_argument(
         "--matrix-episodes",
         type=int,
@@ -280,6 +314,15 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, list[
             p.error(f"--lagrangian takes SERVO:COST_LIMIT, e.g. pid:0, got {spec!r}")
         if servo not in SERVOS:
             p.error(f"--lagrangian {spec!r}: unknown servo {servo!r}, one of {list(SERVOS)}")
+    unknown = [e for e in args.env_ids if e not in gym.registry]
+    if unknown:
+        p.error(f"--env-id {unknown}: not registered Gymnasium envs")
+    for space in args.spaces if ARM in args.env_ids else []:
+        refused = sorted(set(args.matrix_servos) - set(laws_for(space)))
+        if refused and args.matrix_episodes:
+            p.error(f"--matrix-servos {refused} do not servo {space} space (--spaces)")
+    if "--out" in extra:
+        p.error("--out is the sweep's own: give it before --")
     args.out = args.out.resolve()  # (the same folder for every worker, wherever it runs)
     return args, extra
 
@@ -290,35 +333,33 @@ def main(argv: list[str] | None = None) -> int:
 
     args, extra = parse_args(argv)
     runs = plan(args, extra)
-    stages = Stages(
-        args.final_episodes,
-        tuple(args.matrix_servos),
-        tuple(args.matrix_faults),
-        args.matrix_episodes,
-        args.force,
-    )
+    if not runs:
+        raise SystemExit("sweep: no run to train (every combination was left out)")
+    stages = Stages(args.final_episodes, tuple(args.matrix_servos), tuple(args.matrix_faults),
+                    args.matrix_episodes, args.force, os.getcwd())  # fmt: skip
     backend = Backend(args.backend, args.workers, args.ray_address)
     names = [run.name() for run in runs]
     failed = []
     bar = tqdm(total=len(runs), unit="run", desc="sweep")
-    tasks = [(run, stages) for run in runs]
+    # Plain data for the task (distributed.call_script loads this file in the worker).
+    me, plain = str(Path(__file__).resolve()), dataclasses.asdict(stages)
+    tasks = [(me, "execute_task", dataclasses.asdict(run), plain) for run in runs]
     pinned = {"num_cpus": args.cpus_per_run, "fresh_process": True, "uses_torch": True}
-    for outcome in run_tasks(execute, tasks, backend, capture_errors=True, **pinned):
-        name = names[outcome.index]
+    for outcome in run_tasks(call_script, tasks, backend, capture_errors=True, **pinned):
+        name, run = names[outcome.index], runs[outcome.index]
         if outcome.error is None:
             bar.write(f"{name}: {', '.join(outcome.result) or 'complete already'}")
         else:
             failed.append(name)
-            bar.write(
-                f"{name} FAILED ({runs[outcome.index].script}.py "
-                f"{' '.join(runs[outcome.index].argv)}): "
-                f"{type(outcome.error).__name__}: {outcome.error} "
-                f"(traceback: {args.out / name / 'sweep.log'})"
-            )
+            bar.write(f"{name} FAILED ({run.script}.py {' '.join(run.argv)}): "
+                      f"{type(outcome.error).__name__}: {outcome.error} "
+                      f"(traceback: {args.out / name / 'sweep.log'})")  # fmt: skip
         bar.update()
     bar.close()
-    if args.results is not None and len(failed) < len(runs):
+    if args.results is not None and not failed:
         script("summarize").main(["--runs", str(args.out), "--out", str(args.results)])
+    elif args.results is not None:
+        print(f"sweep: no summary in {args.results} while runs fail (rerun the sweep)")
     if failed:
         print(f"sweep: {len(failed)} of {len(runs)} runs failed: {' '.join(failed)}")
         return 1

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import importlib.util
 import multiprocessing as mp
 import os
 import shutil
@@ -39,6 +40,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -110,9 +112,44 @@ def pinned_threads(num_cpus: int, torch_too: bool = False) -> Iterator[None]:
 
 
 def _call(fn: Callable[..., Any], args: tuple[Any, ...], num_cpus: int, torch_too: bool) -> Any:
-    """One task, its threads pinned (in this process, a pool process or a Ray worker)."""
+    """One task, its threads pinned (in this process, a pool process or a Ray worker).
+
+    A task that exits (argparse's errors do) fails like one that raises: the pool process or
+    Ray worker lives on, and Ray does not retry it as a crashed worker.
+    """
     with pinned_threads(num_cpus, torch_too):
-        return fn(*args)
+        try:
+            return fn(*args)
+        except SystemExit as exit_:
+            raise RuntimeError(f"the task exited with status {exit_.code}") from None
+
+
+def load_script(path: str | Path) -> Any:
+    """The Python file ``path`` as a module ``vbpsmc_train_{stem}``, loaded once per process.
+
+    As ``train/`` loads its scripts (``ppo_lagrangian.py``'s ``Args`` subclasses
+    ``ppo.py``'s, which must then be one class).
+    """
+    name = f"vbpsmc_train_{Path(path).stem}"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, path)
+        if spec is None or spec.loader is None:
+            raise ImportError(f"cannot load {path}")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+def call_script(path: str, function: str, *args: Any) -> Any:
+    """``function(*args)`` of the Python file ``path`` (:func:`load_script`).
+
+    The task of a script outside the package (``train/sweep.py``): a pool process or Ray
+    worker imports this function by name and loads the script itself, whether the driver ran
+    the script or imported it. The arguments must then be plain data (no classes of the
+    script).
+    """
+    return getattr(load_script(path), function)(*args)
 
 
 def run_tasks(
@@ -143,11 +180,14 @@ def run_tasks(
     if isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 1:
         raise ValueError(f"num_cpus must be a positive integer, got {num_cpus!r}")
     batch = _Batch(fn, tuple(tasks), num_cpus, fresh_process, uses_torch)
-    runner = _ray_tasks if backend.name == "ray" else _local_tasks
-    for outcome in runner(batch, backend):
-        if outcome.error is not None and not capture_errors:
-            raise outcome.error
-        yield outcome
+    runner = (_ray_tasks if backend.name == "ray" else _local_tasks)(batch, backend)
+    try:  # closed on every exit (an error, an interrupt, a caller that stops): no task starts
+        for outcome in runner:
+            if outcome.error is not None and not capture_errors:
+                raise outcome.error
+            yield outcome
+    finally:
+        runner.close()
 
 
 @dataclass(frozen=True)
@@ -176,19 +216,45 @@ def _local_tasks(batch: _Batch, backend: Backend) -> Iterator[Outcome]:
                 yield Outcome(i, error=err)
         return
     # spawn: safe with torch (SB3 policies) and independent of what the parent imported.
-    with cf.ProcessPoolExecutor(
-        processes,
-        mp_context=mp.get_context("spawn"),
-        max_tasks_per_child=1 if batch.fresh_process else None,
-    ) as pool:
-        futures = {pool.submit(_call, *call): i for i, call in batch.calls()}
-        try:
-            for fut in cf.as_completed(futures):
+    # A fresh process per task is a pool of one per task: a worker killed (out of memory,
+    # say) then fails its own task only, and this works on every Python (no
+    # max_tasks_per_child before 3.11).
+    spawn = mp.get_context("spawn")
+    shared = None if batch.fresh_process else cf.ProcessPoolExecutor(processes, spawn)
+    calls = batch.calls()
+    running: dict[cf.Future, tuple[int, cf.ProcessPoolExecutor]] = {}
+
+    def submit() -> None:  # the next task, if any: at most `processes` run or wait at once
+        for i, call in calls:
+            pool = shared or cf.ProcessPoolExecutor(1, spawn)
+            running[pool.submit(_call, *call)] = (i, pool)
+            return
+
+    try:
+        for _ in range(processes):
+            submit()
+        while running:
+            done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+            for fut in done:
+                i, pool = running.pop(fut)
+                if pool is not shared:
+                    pool.shutdown()
                 err = fut.exception()
-                yield Outcome(futures[fut], None if err else fut.result(), err)
-        finally:  # an interrupted or failed sweep: no new tasks start
-            for fut in futures:
-                fut.cancel()
+                yield Outcome(i, None if err else fut.result(), err)
+                submit()  # (after the caller has it: one that stops on an error starts none)
+    finally:  # an interrupt or an error: stop the workers, start nothing more
+        for pool in {*(pool for _, pool in running.values()), *([shared] if shared else [])}:
+            _stop(pool)
+
+
+def _stop(pool: cf.ProcessPoolExecutor) -> None:
+    """Shut ``pool`` down now: its queued tasks cancelled, its running ones ended."""
+    processes = list(getattr(pool, "_processes", {}).values())  # (no public handle on them)
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=10)
 
 
 def _ray_tasks(batch: _Batch, backend: Backend) -> Iterator[Outcome]:
@@ -197,16 +263,29 @@ def _ray_tasks(batch: _Batch, backend: Backend) -> Iterator[Outcome]:
     except ImportError as err:
         raise RuntimeError("the ray backend needs Ray: pip install 'vbpsmc-gym[ray]'") from err
     started = not ray.is_initialized()
+    if not started:
+        warnings.warn(
+            "Ray is initialised in this process already: its cluster runs the tasks "
+            f"(ray_address={backend.ray_address!r} and workers={backend.workers} are not used)",
+            stacklevel=3,
+        )
+    elif backend.ray_address is None and batch.num_cpus > backend.workers:
+        raise ValueError(
+            f"a task needs {batch.num_cpus} CPUs, more than the local instance's "
+            f"{backend.workers} (workers): it would wait forever"
+        )
     if started:
         init: dict[str, Any] = {"include_dashboard": False, "configure_logging": False}
-        if backend.ray_address is None:  # a new instance, even beside a running cluster
-            init.update(address="local", num_cpus=backend.workers)
+        if backend.ray_address is None:  # a new instance, even beside a running cluster,
+            # reached at 127.0.0.1 only.
+            init.update(address="local", num_cpus=backend.workers, _node_ip_address="127.0.0.1")
         else:
             init["address"] = backend.ray_address
         # The workers inherit this process's environment (MUJOCO_GL, numba's cache folder).
         init["runtime_env"] = {"env_vars": _worker_env()}
         ray.init(**init)
     try:
+        _check_feasible(ray, batch.num_cpus)
         calls = 1 if batch.fresh_process else 0  # (0: a worker takes any number of tasks)
         remote = ray.remote(num_cpus=batch.num_cpus, max_calls=calls)(_call)
         pending = {remote.remote(*call): i for i, call in batch.calls()}
@@ -229,12 +308,20 @@ def _ray_tasks(batch: _Batch, backend: Backend) -> Iterator[Outcome]:
 
 
 def _cause(err: Any) -> BaseException:
-    """The task's own exception inside Ray's wrapper (its type, for the caller's report)."""
-    try:
-        cause = err.as_instanceof_cause()
-    except Exception:  # one Ray cannot rebuild: its wrapper
-        return err
+    """The task's own exception inside Ray's wrapper (its type and message, for the report)."""
+    cause = getattr(err, "cause", None)
     return cause if isinstance(cause, BaseException) else err
+
+
+def _check_feasible(ray: Any, num_cpus: int) -> None:
+    """A warning when no node of the cluster has ``num_cpus`` CPUs (the tasks would wait)."""
+    largest = max((n["Resources"].get("CPU", 0) for n in ray.nodes() if n["Alive"]), default=0)
+    if largest < num_cpus:
+        warnings.warn(
+            f"no node of the Ray cluster has the {num_cpus} CPUs a task needs (the largest: "
+            f"{largest:g}): its tasks wait until the autoscaler adds one",
+            stacklevel=4,
+        )
 
 
 def _worker_env() -> dict[str, str]:
