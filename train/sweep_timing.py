@@ -10,7 +10,8 @@ times, each as the command a user types (a fresh Python process):
 
 with ``--backend local`` (``--workers`` processes), ``--backend ray`` joining a running head
 on this machine (``vbpsmc_gym.distributed.local_ray_head``, ``--workers`` CPUs) and
-``--backend ray`` starting its own local instance. Prints a markdown table
+``--backend ray`` starting its own local instance, each the median of ``--repeat`` runs
+(the head idles meanwhile). Prints a markdown table
 (``docs/distributed.md``) and writes it with the raw seconds to ``OUT/timing.json``. The
 overhead per task is (Ray's wall time - the local pool's) / tasks. Token authentication stays
 on: the head and the clients share a fresh token in ``OUT``.
@@ -23,6 +24,7 @@ import json
 import os
 import secrets
 import shutil
+import statistics
 import subprocess
 import sys
 import time
@@ -34,11 +36,15 @@ from vbpsmc_gym.distributed import local_ray_head
 HERE = Path(__file__).resolve().parent
 
 
-def _timed(argv: list[str]) -> float:
-    start = time.perf_counter()
-    subprocess.run([sys.executable, *argv], check=True, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL)  # fmt: skip
-    return time.perf_counter() - start
+def _timed(argv: list[str], repeat: int) -> float:
+    """The median wall time of ``repeat`` runs of ``python ARGV``."""
+    seconds = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        subprocess.run([sys.executable, *argv], check=True, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL)  # fmt: skip
+        seconds.append(time.perf_counter() - start)
+    return statistics.median(seconds)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -47,6 +53,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--runs", nargs="+", type=int, default=[2, 4, 8])
     p.add_argument("--total-timesteps", type=int, default=4096)
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--repeat", type=int, default=3, help="runs of each command (the median)")
     p.add_argument("--out", type=Path, default=Path("/tmp/sweep_timing"))
     args = p.parse_args(argv)
     shutil.rmtree(args.out, ignore_errors=True)
@@ -78,9 +85,10 @@ def main(argv: list[str] | None = None) -> None:
     with local_ray_head(args.workers) as address:
         for name, tasks, job, runs in jobs:
             out = ["--out", str(args.out / "o")]
-            local = _timed([*job, *out, *runs])
-            joined = _timed([*job, *out, "--backend", "ray", "--ray-address", address, *runs])
-            own = _timed([*job, *out, "--backend", "ray", *runs])
+            local = _timed([*job, *out, *runs], args.repeat)
+            ray_ = [*job, *out, "--backend", "ray"]
+            joined = _timed([*ray_, "--ray-address", address, *runs], args.repeat)
+            own = _timed([*ray_, *runs], args.repeat)
             rows.append({"job": name, "tasks": tasks, "local_s": local, "ray_joined_s": joined,
                          "ray_own_instance_s": own})  # fmt: skip
     lines = [
