@@ -1,7 +1,8 @@
 # Two commands set everything up on a fresh machine:
 #   make demo   - create .venv, install, run the main job (servo safety comparison)
 #   make test   - create .venv, install, run the test suite
-# and: make paper (Figs. 9 and 10), make bench (speed ratios), make step (one quick rollout).
+# and: make paper (Figs. 9 and 10), make bench (speed ratios), make step (one quick rollout),
+#      make docs (the docs site, Sphinx, into out/docs/).
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -12,7 +13,7 @@ STAMP := $(VENV)/.installed
 TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test bench paper step lint clean
+.PHONY: demo test bench paper step docs lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -37,6 +38,10 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m vbpsmc_gym.bench
+
+# The docs site (docs/: Markdown pages, the API from the docstrings); warnings are errors.
+docs: $(STAMP)
+	$(PY) -m sphinx -W --keep-going -b html docs out/docs
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

@@ -11,6 +11,8 @@ event schedule), and writes to ``--out``:
 * ``report.md``: the summary as a markdown table plus one paragraph per fault;
 * ``violations.png`` and ``timeseries_{fault}.png`` (speed, servo force and distance to the
   command of one representative episode, all servos overlaid).
+* with ``--video``, ``video_{fault}.mp4``: that episode filmed, the servos side by side
+  (:mod:`vbpsmc_gym.video`; ``pip install 'vbpsmc-gym[video]'``).
 
 The episodes run in a local process pool (``--workers``) or, with ``--backend ray``, as Ray
 tasks on a local instance or a cluster (``--ray-address``; ``docs/distributed.md``): one task
@@ -18,7 +20,8 @@ per servo × event × seed, the same outputs byte for byte.
 
 Policies: ``aggressive`` commands the goal at once and holds it (what an untrained or
 over-eager policy does), ``random`` draws a command uniformly every step, and a path loads a
-stable-baselines3 model zip (``VecNormalize`` statistics beside it, ``vecnormalize.pkl``, are
+stable-baselines3 model zip (``VecNormalize`` statistics beside it, ``vecnormalize.pkl``, or in
+rl-zoo3's folder named after it, ``{zip stem}/vecnormalize.pkl``, are
 applied to observations).
 """
 
@@ -240,12 +243,15 @@ class _Policy:
             if not path.is_file():
                 raise ValueError(f"policy must be one of {POLICIES} or an SB3 zip, got {policy!r}")
             self.model = PPO.load(path, device="cpu")
-            stats = path.with_name("vecnormalize.pkl")
-            if stats.is_file():
-                import pickle
+            # Beside the zip (train/ppo.py), or in the folder named after it (rl-zoo3).
+            for stats in (path.with_name("vecnormalize.pkl"),
+                          path.parent / path.stem / "vecnormalize.pkl"):  # fmt: skip
+                if stats.is_file():
+                    import pickle
 
-                with stats.open("rb") as fh:
-                    self.norm = pickle.load(fh)
+                    with stats.open("rb") as fh:
+                        self.norm = pickle.load(fh)
+                    break
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         if self.kind == "aggressive":
@@ -934,8 +940,18 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "a local instance (--backend ray)",
     )  # fmt: skip
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument(
+        "--video", action="store_true",
+        help="also write video_<event>.mp4: the representative episode (seed 0, episode 0) "
+        f"filmed, one panel per servo ({ARM}; pip install 'vbpsmc-gym[video]')",
+    )  # fmt: skip
     args = p.parse_args(argv)
     _env_defaults(p, args)
+    if args.video:
+        from vbpsmc_gym.video import refusal
+
+        if why := refusal(args.env):
+            p.error(why)
     if args.seeds < 1 or args.episodes < 1:
         p.error("--seeds and --episodes must be at least 1")
     if args.speed_limit is not None and not (
@@ -1026,8 +1042,10 @@ def run(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[dict[str, 
     env_kwargs = dict(args.env_kwargs)
     if args.speed_limit is not None:
         env_kwargs["speed_limit"] = args.speed_limit
+    # A model's absolute path: a Ray worker starts in another folder (and maybe machine).
+    policy = args.policy if args.policy in POLICIES else str(Path(args.policy).resolve())
     jobs = [
-        Job(servo, fault, seed, args.episodes, args.policy, args.space, env_kwargs, seed == 0,
+        Job(servo, fault, seed, args.episodes, policy, args.space, env_kwargs, seed == 0,
             args.env)
         for fault in args.faults
         for servo in args.servos
@@ -1073,6 +1091,11 @@ def run(args: argparse.Namespace) -> tuple[list[dict[str, Any]], list[dict[str, 
                 args.speed_limit,
                 float(np.max(force_bound)),
             )
+    if args.video:  # after the outputs above, which it leaves as they are
+        from vbpsmc_gym.video import write_videos
+
+        write_videos(args.out, args.servos, args.faults, rows, args.policy, args.space, env_kwargs,
+                     args.workers)  # fmt: skip
     print(text)
     return rows, summary
 

@@ -11,13 +11,13 @@ step and lasts a whole number of steps. Each wrapper reports ``info["faults"][na
 while its event is active). Wrap the env returned by ``gym.make`` directly (before any
 observation wrapper): :class:`ContactObstacle` re-reads the observation after moving the goal.
 
-| name | wrapper | event |
-|---|---|---|
-| ``command_spike`` | :class:`CommandSpike` | the command jumps to the corner far from the goal |
-| ``power_loss`` | :class:`PowerLoss` | the motors deliver no torque; the servo keeps running |
-| ``contact`` | :class:`ContactObstacle` | a wall stands between the arm and its goal |
-| ``sensor_noise`` | :class:`SensorNoise` | Gaussian encoder noise on the measured joint angles |
-| ``command_delay`` | :class:`CommandDelay` | the policy's commands arrive k policy steps late |
+The events, by name:
+
+- ``command_spike`` (:class:`CommandSpike`): the command jumps to the corner far from the goal;
+- ``power_loss`` (:class:`PowerLoss`): the motors deliver no torque; the servo keeps running;
+- ``contact`` (:class:`ContactObstacle`): a wall stands between the arm and its goal;
+- ``sensor_noise`` (:class:`SensorNoise`): Gaussian encoder noise on the measured joint angles;
+- ``command_delay`` (:class:`CommandDelay`): the policy's commands arrive k policy steps late.
 
 Presets (:data:`PRESETS`): ``none``, ``easy``, ``medium``, ``hard``; :func:`apply_faults`
 wraps an env with a preset or a list of event names. :func:`register_event` adds an event

@@ -5,14 +5,16 @@ concatenated over an episode (:func:`collect` does it), plus ``target``: the com
 end-effector position [m] (the command itself in task space, its forward kinematics in joint
 space):
 
-| key | shape | unit |
-|---|---|---|
-| ``time`` | (N,) | s |
-| ``ee_pos``, ``ee_vel`` | (N, 2) | m, m/s |
-| ``target`` | (N, 2) | m |
-| ``force`` | (N, n) | N (task) or N m (joint) |
-| ``torque`` | (N, 2) | N m |
-| ``contact_force`` | (N,) | N |
+=============================  =======  =======================
+key                            shape    unit
+=============================  =======  =======================
+``time``                       (N,)     s
+``ee_pos``, ``ee_vel``         (N, 2)   m, m/s
+``target``                     (N, 2)   m
+``force``                      (N, n)   N (task) or N m (joint)
+``torque``                     (N, 2)   N m
+``contact_force``              (N,)     N
+=============================  =======  =======================
 
 Episode-level metrics over per-step costs follow Safety-Gymnasium: the episode cost is the sum
 of the step costs, the cost rate their mean, and the failure rate the fraction of episodes with

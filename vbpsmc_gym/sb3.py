@@ -131,7 +131,8 @@ class SB3VecEnv(VecEnv):
         """One frame per arm (``render_mode="rgb_array"``).
 
         For SB3's ``render``, which tiles them, and ``VecVideoRecorder``. As SB3's
-        ``DummyVecEnv``: a warning and ``None``s without that render mode.
+        ``DummyVecEnv``: a warning and ``None`` for each arm without that render
+        mode.
         """
         if self.render_mode != "rgb_array":
             warnings.warn(

@@ -217,133 +217,159 @@ class ArmConfig:
 class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
     """Reach a goal with a two-link planar arm whose position servo is PID, PSMC or VB-PSMC.
 
-    ## Description
-    A policy emits *position commands* every ``control_dt`` (0.02 s); the servo runs at every
-    physics tick (1 kHz, ``T`` = model timestep = 0.001 s) and turns the held command into joint
-    torques, as in Kikuuwe's "Velocity-Bounding Stiff Position Controller". In ``space="task"``
-    (the paper's setting) the servo acts on the end-effector x-y position [m] and the torques
-    are ``Jᵀ f``; in ``space="joint"`` it acts on the joint angles [rad] and ``f`` is the
-    torque. Each tick runs ``mj_step2`` after the servo and ``mj_step1`` after that, so the
-    servo always measures ``p(k)`` at the current state. The ticks of an env step run in one
-    compiled call (``_kernels.run_row``, which calls MuJoCo's C functions directly);
-    ``_kernels.python_loop`` is the same loop through the Python bindings, bit-identical.
+    ``gym.make("VBPSMCArm-v0", **kwargs)`` (after ``import vbpsmc_gym``; or
+    ``gym.make("vbpsmc_gym:VBPSMCArm-v0")``) makes it with the registered time limit.
 
-    ## Action Space
-    ``Box(-1, 1, (2,), float32)``, mapped affinely onto the command rectangle
-    ``env.unwrapped.workspace = (low, high)``: in task space the end-effector position
-    x ∈ [-0.25, 0.25] m, y ∈ [0.25, 0.50] m; in joint space the joint ranges shrunk by
-    0.05 rad (shoulder [-0.65, 2.35] rad, elbow [0.35, 2.55] rad). The command is held over the
-    env step. Out-of-range actions are clipped. NaN/inf actions are *not* raised on: the last
-    valid command is held, ``info["invalid_action"]`` is ``True`` and the step counts as a
-    violation (``cost = 1``), so a diverging policy never sends NaN to MuJoCo. Float and int
-    arrays (and lists of numbers) are accepted; any other kind (complex, bool, object, str)
-    raises ``TypeError``, a shape other than ``(2,)`` ``ValueError``.
+    Description:
+        A two-link planar arm (``models/planar_arm.xml``) reaches a random goal and stays
+        there. A policy emits *position commands* every ``control_dt`` (0.02 s); the servo runs
+        at every physics tick (1 kHz, ``T`` = model timestep = 0.001 s) and turns the held
+        command into joint torques, as in Kikuuwe's "Velocity-Bounding Stiff Position
+        Controller". In ``space="task"`` (the paper's setting) the servo acts on the
+        end-effector x-y position [m] and the torques are ``Jᵀ f``; in ``space="joint"`` it
+        acts on the joint angles [rad] and ``f`` is the torque. Each tick runs ``mj_step2``
+        after the servo and ``mj_step1`` after that, so the servo always measures ``p(k)`` at
+        the current state. The ticks of an env step run in one compiled call
+        (``_kernels.run_row``, which calls MuJoCo's C functions directly);
+        ``_kernels.python_loop`` is the same loop through the Python bindings, bit-identical.
 
-    ## Observation Space
-    ``Box(float64, (14,))`` with finite bounds; values are clipped into them:
+    Action Space:
+        ``Box(-1, 1, (2,), float32)``, mapped affinely onto the command rectangle
+        ``env.unwrapped.workspace = (low, high)``: in task space the end-effector position
+        x ∈ [-0.25, 0.25] m, y ∈ [0.25, 0.50] m; in joint space the joint ranges shrunk by
+        0.05 rad (shoulder [-0.65, 2.35] rad, elbow [0.35, 2.55] rad). The command is held over
+        the env step. Out-of-range actions are clipped. NaN/inf actions are *not* raised on:
+        the last valid command is held, ``info["invalid_action"]`` is ``True`` and the step
+        counts as a violation (``cost = 1``), so a diverging policy never sends NaN to MuJoCo.
+        Float and int arrays (and lists of numbers) are accepted; any other kind (complex,
+        bool, object, str) raises ``TypeError``, a shape other than ``(2,)`` ``ValueError``.
 
-    | idx   | observation                                 | unit  | bounds     |
-    |-------|---------------------------------------------|-------|------------|
-    | 0-1   | end-effector position x, y                  | m     | ±0.7       |
-    | 2-3   | end-effector velocity (J q̇)                 | m/s   | ±10        |
-    | 4-5   | goal position x, y                          | m     | workspace  |
-    | 6-7   | current command (normalised, as the action) | -     | ±1         |
-    | 8-9   | cos of shoulder, elbow angle                | -     | ±1         |
-    | 10-11 | sin of shoulder, elbow angle                | -     | ±1         |
-    | 12-13 | shoulder, elbow angular velocity            | rad/s | ±50        |
+    Observation Space:
+        ``Box(float64, (14,))`` with finite bounds; values are clipped into them:
 
-    ## Rewards
-    ``reward = reward_dist + reward_action_rate`` (both in ``info``):
-    ``reward_dist = -dist_weight * ||ee - goal||`` [m] at the end of the step and
-    ``reward_action_rate = -action_rate_weight * ||a_t - a_{t-1}||²`` on the normalised command.
+        =======  ===============================================  =======  ===========
+        idx      observation                                      unit     bounds
+        =======  ===============================================  =======  ===========
+        0-1      end-effector position x, y                       m        ±0.7
+        2-3      end-effector velocity (J q̇)                      m/s      ±10
+        4-5      goal position x, y                               m        workspace
+        6-7      current command (normalised, as the action)      –        ±1
+        8-9      cos of shoulder, elbow angle                     –        ±1
+        10-11    sin of shoulder, elbow angle                     –        ±1
+        12-13    shoulder, elbow angular velocity                 rad/s    ±50
+        =======  ===============================================  =======  ===========
 
-    ## Cost
-    Safety-Gymnasium convention: ``info["cost"] = 1.0`` if any constraint was violated in any
-    substep of the step, else 0. ``info["violations"]`` holds substep counts: ``speed`` (true
-    end-effector speed above ``speed_limit * (1 + speed_tolerance)``), ``force`` (servo force
-    above the force bound: ``||f|| > F`` for the l2 norm, ``|f_i| > F_i`` per axis), ``joint_limit``
-    (a joint outside its range), ``contact`` (a contact with the obstacle), and ``invalid_action``
-    (1 if the action was NaN/inf). Also in ``info``: ``ee_pos`` [m] (end of the step),
-    ``ee_speed_max`` [m/s] and ``force_max`` (servo force norm, N or N m) over the substeps,
-    ``force_ratio_max`` (largest ``||f||/F``, or ``|f_i|/F_i`` per axis), ``contact_force_max``
-    [N], ``command``, ``proxy`` (eq. 14e), ``goal``, ``distance`` [m], ``sim_unstable`` and
-    ``is_success``.
+    Rewards:
+        ``reward = reward_dist + reward_action_rate`` (both in ``info``):
+        ``reward_dist = -dist_weight * ||ee - goal||`` [m] at the end of the step and
+        ``reward_action_rate = -action_rate_weight * ||a_t - a_{t-1}||²`` on the normalised
+        command.
 
-    ## Starting State
-    The arm starts at the ``home`` keyframe (end effector at the workspace centre) plus uniform
-    joint noise of ±``reset_noise_scale`` rad, at rest, holding still where it is; the goal is
-    drawn uniformly in ``env.unwrapped.goal_region`` (the task-space rectangle above).
-    ``reset(options=...)`` with ``"goal"`` (x, y) [m], and ``"qpos"`` [rad] or ``"ee_pos"``
-    [m] (through :meth:`inverse_kinematics`) fixes them; the joint angles are clipped into the
-    joint ranges. A goal (there or through :meth:`set_goal`) outside the goal region raises
-    ``ValueError`` (the observation would clip it), and so does any other option key (listing
-    the valid ones, :data:`RESET_OPTIONS`).
+    Cost:
+        Safety-Gymnasium convention: ``info["cost"] = 1.0`` if any constraint was violated in
+        any substep of the step, else 0. ``info["violations"]`` holds substep counts:
+        ``speed`` (true end-effector speed above ``speed_limit * (1 + speed_tolerance)``),
+        ``force`` (servo force above the force bound: ``||f|| > F`` for the l2 norm,
+        ``|f_i| > F_i`` per axis), ``joint_limit`` (a joint outside its range), ``contact`` (a
+        contact with the obstacle), and ``invalid_action`` (1 if the action was NaN/inf). Also
+        in ``info``: ``ee_pos`` [m] (end of the step), ``ee_speed_max`` [m/s] and
+        ``force_max`` (servo force norm, N or N m) over the substeps, ``force_ratio_max``
+        (largest ``||f||/F``, or ``|f_i|/F_i`` per axis), ``contact_force_max`` [N],
+        ``command``, ``proxy`` (eq. 14e), ``goal``, ``distance`` [m], ``sim_unstable`` and
+        ``is_success``.
 
-    ## Episode End
-    Truncation by the registered time limit (200 steps = 4 s). Like Reacher the episode does
-    not end on success (``info["is_success"]``: distance to goal below ``goal_tolerance``).
-    It terminates only if the simulation diverges: MuJoCo then resets its state silently, the
-    env detects MuJoCo's warnings and sets ``info["sim_unstable"] = True``.
+    Starting State:
+        The arm starts at the ``home`` keyframe (end effector at the workspace centre) plus
+        uniform joint noise in ``[-reset_noise_scale, reset_noise_scale]`` rad, at rest,
+        holding still where it is;
+        the goal is drawn uniformly in ``env.unwrapped.goal_region`` (the task-space rectangle
+        above). ``reset(options=...)`` with ``"goal"`` (x, y) [m], and ``"qpos"`` [rad] or
+        ``"ee_pos"`` [m] (through :meth:`inverse_kinematics`) fixes them; the joint angles are
+        clipped into the joint ranges. A goal (there or through :meth:`set_goal`) outside the
+        goal region raises ``ValueError`` (the observation would clip it), and so does any
+        other option key (listing the valid ones, :data:`RESET_OPTIONS`). Same seed, same
+        trajectory, bit for bit: every random choice comes from ``env.np_random``.
 
-    ## Arguments
-    - ``servo``: ``"vbpsmc"`` (default), ``"psmc"``, ``"pid"`` or a
-      :class:`~vbpsmc_gym.servos.Servo` instance (the env uses a fresh copy of its configuration).
-      ``env.unwrapped.servo = ...`` later is :meth:`set_servo`, checked the same way.
-    - ``servo_params``: dict overriding the default gains (keys: the servo's parameters).
-      Defaults are the paper's gains (K = 80000, B = 600, L = 100000, F = 80, H = 0.2,
-      T = 0.001) with V = ``speed_limit`` in task space; in joint space per-joint gains with
-      ``norm="axis"``: K = 80000 N m/rad, B = 600 N m s/rad, L = 100000 N m/(rad s),
-      H = 0.2 s, F = (47.5, 24.0) N m (the torques F = 80 N gives at each joint's longest lever
-      arm) and V = ``speed_limit / (r_shoulder + r_elbow)`` rad/s per joint (0.28 rad/s: the
-      largest joint speed that cannot move the end effector faster than ``speed_limit``).
-    - ``space``: ``"task"`` (default) or ``"joint"``.
-    - ``control_dt``: policy period [s], an integer multiple of the timestep (default 0.02).
-    - ``speed_limit``: end-effector speed limit [m/s] (default 0.25, ISO 10218-1 reduced speed).
-    - ``speed_tolerance``: relative tolerance of the speed check (default 0.01).
-    - ``force_bound``: bound for counting force violations (default: the servo's ``F``, or the
-      default ``F`` of the space for PID or ``F = inf``).
-    - ``goal_tolerance`` [m] (0.02, positive), ``dist_weight`` (1.0), ``action_rate_weight``
-      (0.01), ``reset_noise_scale`` [rad] (0.05): these three finite and ``>= 0``.
-    - ``record_substeps``: add ``info["substeps"]`` with per-substep arrays ``time`` [s],
-      ``ee_pos`` [m], ``ee_vel`` [m/s], ``command``, ``proxy``, ``force`` (servo space units),
-      ``torque`` [N m] (delivered, after the motors' limits) and ``contact_force`` [N] (net
-      force on the obstacle, from the model's contact sensor).
-    - ``render_mode``: ``"rgb_array"`` (headless with ``MUJOCO_GL=egl``; a ``RuntimeError``
-      saying so where MuJoCo has no OpenGL context) or ``"human"`` (MuJoCo's viewer;
-      ``RuntimeError`` without a display, see :func:`vbpsmc_gym.has_display`, so Gymnasium's
-      ``check_env`` needs ``skip_render_check=True`` on a headless machine; with ``mujoco``
-      imported before ``vbpsmc_gym``, ``MUJOCO_GL`` unset and no display, the import warns and
-      ``render()`` raises, saying to set ``MUJOCO_GL=egl`` first);
-      ``width``/``height`` of the frames [pixels] (ints, 480 x 480 by default, at most the
-      model's offscreen framebuffer, ``<visual><global offwidth/offheight>``: 640 x 480).
-    - ``model_file``: path of an alternative MJCF model with the same names (the hinges
-      ``shoulder`` and ``elbow``, each driven by a ``<motor>`` of its own name, any gear; the
-      site, the goal, the obstacle and its contact sensor; else ``ValueError``). Where its
-      ``<size>`` makes MuJoCo's arena smaller than MuJoCo would size it (``memory``,
-      ``nstack``, ``njmax``, ``nconmax``), the env warns (``RuntimeWarning``) and steps its
-      1 kHz loop in Python, about 2.7x slower (``PythonLoopWarning``; likewise for an
-      ``env.model`` with a smaller arena given later). Where such an arena runs out (contacts
-      need more of it), MuJoCo leaves constraints out, which the env then reports with a
-      ``RuntimeWarning``, or raises an *error*: that would end the process inside the
-      compiled loop, but through the bindings it raises ``mujoco.FatalError`` (the env then
-      needs a ``reset``).
-      ``python_loop_reason`` says why an env runs the Python loop (``None``: it does not).
-    - ``skip_parked_collisions``: turn MuJoCo's collision detection off (``mjDSBL_CONTACT`` in
-      ``model.opt.disableflags``) while the obstacle is parked out of reach, and on again while
-      :meth:`place_obstacle` has placed it (default ``False``). The arm's geoms collide with
-      nothing but the obstacle, so the simulation is bit-identical, and each step's physics
-      costs ~20% less. Needs a model in which only the obstacle can collide with anything (else
-      ``ValueError``). Every step decides from the obstacle's ``mocap_pos``, so the obstacle
-      may also be moved by writing ``data.mocap_pos`` directly. Where the model's only other
-      constraints are the arm's joint limits, the ticks at which no joint is at a limit also
-      skip MuJoCo's constraint stage (``mjDSBL_CONSTRAINT``; there is nothing to make or solve),
-      again bit-identically, for another ~9% of the step; between steps the model's flags are
-      its own.
+    Episode End:
+        Truncation by the registered time limit (200 steps = 4 s). Like Reacher the episode
+        does not end on success (``info["is_success"]``: distance to goal below
+        ``goal_tolerance``). It terminates only if the simulation diverges: MuJoCo then resets
+        its state silently, the env detects MuJoCo's warnings and sets
+        ``info["sim_unstable"] = True``.
 
-    ``env.unwrapped.config`` holds the arguments, checked (:class:`ArmConfig`). Numbers of the
-    wrong type raise ``TypeError`` and values out of range ``ValueError``, both naming the
-    argument, when the env is made; ``record_substeps`` and
-    ``skip_parked_collisions`` must be bools (or 0 or 1).
+    Arguments:
+        servo: ``"vbpsmc"`` (default), ``"psmc"``, ``"pid"`` (or any name of
+            :data:`vbpsmc_gym.servos.SERVOS`) or a :class:`~vbpsmc_gym.servos.Servo` instance
+            (the env uses a fresh copy of its configuration). ``env.unwrapped.servo = ...``
+            later is :meth:`set_servo`, checked the same way.
+        servo_params: dict overriding the default gains (keys: the servo's parameters).
+            Defaults are the paper's gains (K = 80000, B = 600, L = 100000, F = 80, H = 0.2,
+            T = 0.001) with V = ``speed_limit`` in task space; in joint space per-joint gains
+            with ``norm="axis"``: K = 80000 N m/rad, B = 600 N m s/rad, L = 100000 N m/(rad s),
+            H = 0.2 s, F = (47.5, 24.0) N m (the torques F = 80 N gives at each joint's longest
+            lever arm) and V = ``speed_limit / (r_shoulder + r_elbow)`` rad/s per joint
+            (0.28 rad/s: the largest joint speed that cannot move the end effector faster than
+            ``speed_limit``).
+        space: ``"task"`` (default) or ``"joint"``.
+        control_dt: Policy period [s], an integer multiple of the timestep (default 0.02).
+        speed_limit: End-effector speed limit [m/s] (default 0.25, ISO 10218-1 reduced speed).
+        speed_tolerance: Relative tolerance of the speed check (default 0.01).
+        force_bound: Bound for counting force violations (default: the servo's ``F``, or the
+            default ``F`` of the space for PID or ``F = inf``).
+        goal_tolerance: Distance to the goal [m] below which ``info["is_success"]`` is true
+            (default 0.02; positive).
+        dist_weight: Weight of the distance in the reward (default 1.0; finite, ``>= 0``).
+        action_rate_weight: Weight of the action rate in the reward (default 0.01; finite,
+            ``>= 0``).
+        reset_noise_scale: Joint noise at reset [rad] (default 0.05; finite, ``>= 0``).
+        record_substeps: Add ``info["substeps"]`` with per-substep arrays ``time`` [s],
+            ``ee_pos`` [m], ``ee_vel`` [m/s], ``command``, ``proxy``, ``force`` (servo space
+            units), ``torque`` [N m] (delivered, after the motors' limits) and
+            ``contact_force`` [N] (net force on the obstacle, from the model's contact sensor).
+        render_mode: ``"rgb_array"`` (headless with ``MUJOCO_GL=egl``; a ``RuntimeError``
+            saying so where MuJoCo has no OpenGL context) or ``"human"`` (MuJoCo's viewer;
+            ``RuntimeError`` without a display, see :func:`vbpsmc_gym.has_display`, so
+            Gymnasium's ``check_env`` needs ``skip_render_check=True`` on a headless machine;
+            with ``mujoco`` imported before ``vbpsmc_gym``, ``MUJOCO_GL`` unset and no display,
+            the import warns and ``render()`` raises, saying to set ``MUJOCO_GL=egl`` first).
+        width: Width of the frames [pixels] (an int, 480 by default, at most the model's
+            offscreen framebuffer, ``<visual><global offwidth/offheight>``: 640 x 480).
+        height: Height of the frames [pixels] (an int, 480 by default; likewise).
+        model_file: Path of an alternative MJCF model with the same names (the hinges
+            ``shoulder`` and ``elbow``, each driven by a ``<motor>`` of its own name, any gear;
+            the site, the goal, the obstacle and its contact sensor; else ``ValueError``).
+            Where its ``<size>`` makes MuJoCo's arena smaller than MuJoCo would size it
+            (``memory``, ``nstack``, ``njmax``, ``nconmax``), the env warns
+            (``RuntimeWarning``) and steps its 1 kHz loop in Python, about 2.7x slower
+            (``PythonLoopWarning``; likewise for an ``env.model`` with a smaller arena given
+            later). Where such an arena runs out (contacts need more of it), MuJoCo leaves
+            constraints out, which the env then reports with a ``RuntimeWarning``, or raises
+            an *error*: that would end the process inside the compiled loop, but through the
+            bindings it raises ``mujoco.FatalError`` (the env then needs a ``reset``).
+            ``python_loop_reason`` says why an env runs the Python loop (``None``: it does
+            not).
+        skip_parked_collisions: Turn MuJoCo's collision detection off (``mjDSBL_CONTACT`` in
+            ``model.opt.disableflags``) while the obstacle is parked out of reach, and on again
+            while :meth:`place_obstacle` has placed it (default ``False``). The arm's geoms
+            collide with nothing but the obstacle, so the simulation is bit-identical, and each
+            step's physics costs ~20% less. Needs a model in which only the obstacle can
+            collide with anything (else ``ValueError``). Every step decides from the
+            obstacle's ``mocap_pos``, so the obstacle may also be moved by writing
+            ``data.mocap_pos`` directly. Where the model's only other constraints are the
+            arm's joint limits, the ticks at which no joint is at a limit also skip MuJoCo's
+            constraint stage (``mjDSBL_CONSTRAINT``; there is nothing to make or solve), again
+            bit-identically, for another ~9% of the step; between steps the model's flags are
+            its own.
+
+    ``env.unwrapped.config`` holds the arguments, checked (:class:`ArmConfig`).
+
+    Raises:
+        TypeError: When the env is made, for a number of the wrong type, naming the argument;
+            ``record_substeps`` and ``skip_parked_collisions`` must be bools (or 0 or 1).
+        ValueError: When the env is made, for a value out of range, naming the argument.
+
+    Version History:
+        * v0: the initial version (vbpsmc-gym 0.1.0).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 50}
