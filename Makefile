@@ -41,7 +41,8 @@ bench: $(STAMP)
 
 # The docs site (docs/: Markdown pages, the API from the docstrings); warnings are errors.
 docs: $(STAMP)
-	$(PY) -m sphinx -W --keep-going -b html docs out/docs
+	# -E: every page read anew, so that a rerun reports what the last build warned about.
+	$(PY) -m sphinx -W --keep-going -E -b html docs out/docs
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

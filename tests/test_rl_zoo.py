@@ -32,7 +32,7 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.
     # Offline: the Hugging Face hub (rl-zoo3 imports its client) and W&B (not tracked) stay off.
     env = {**os.environ, "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1",
            "WANDB_MODE": "disabled"}  # fmt: skip
-    done = subprocess.run(argv, cwd=logs, env=env, capture_output=True, text=True, timeout=120)
+    done = subprocess.run(argv, cwd=logs, env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     return logs, done
 

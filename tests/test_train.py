@@ -66,7 +66,15 @@ def test_train_then_evaluate(tmp_path: Path) -> None:
     ):
         assert (run / name).is_file(), name
     assert list((run / "checkpoints").glob("model_*_steps.zip"))
-    assert list((run / "tb").rglob("events.out.tfevents.*"))
+    events = list((run / "tb").rglob("events.out.tfevents.*"))
+    assert events
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    scalars = EventAccumulator(str(events[0].parent)).Reload().Tags()["scalars"]
+    # The safety metrics beside SB3's own (docs/training.md says so).
+    for tag in ("safety/episode_cost", "safety/time_over_speed_limit", "safety/max_servo_force",
+                "safety/success", "rollout/ep_rew_mean"):  # fmt: skip
+        assert tag in scalars, (tag, scalars)
     saved = json.loads((run / "args.json").read_text())
     assert saved["servo"] == "psmc" and saved["env_kwargs"] == {"speed_limit": 0.3}
     assert saved["resolved"]["env_kwargs"] == {

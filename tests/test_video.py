@@ -177,6 +177,9 @@ def test_the_command_writes_a_gif(tmp_path: Path) -> None:
         ["--policy", "/nonexistent.zip"],
         ["--env-kwargs", "[1]"],
         ["--out", "clip.avi"],
+        ["--env-kwargs", '{"speed_limit": 0.4}'],  # (--speed-limit's)
+        ["--servos", "vbpsmc_strict", "--space", "joint"],
+        ["--servos", "pid", "pid"],
     ],
 )
 def test_the_command_refuses(argv: list[str], tmp_path: Path) -> None:
@@ -215,7 +218,6 @@ def test_rgb_array_frames_show_the_arm_and_the_goal() -> None:
 
 
 def test_record_video_wrapper_writes_an_mp4(tmp_path: Path) -> None:
-    pytest.importorskip("moviepy")
     from gymnasium.wrappers import RecordVideo
 
     env = gym.make("VBPSMCArm-v0", render_mode="rgb_array", width=160, height=120)
@@ -230,3 +232,15 @@ def test_record_video_wrapper_writes_an_mp4(tmp_path: Path) -> None:
     assert len(images) == 31  # the reset and 30 steps
     assert images[0].shape == (120, 160, 3) and meta["fps"] == 50
     assert images[-1].std() > 0
+
+
+def test_the_frames_per_second_are_at_most_asked_and_follow_the_control_period() -> None:
+    assert gym.make("VBPSMCArm-v0").unwrapped.metadata["render_fps"] == 50
+    slow = gym.make("VBPSMCArm-v0", control_dt=0.04).unwrapped
+    assert slow.metadata["render_fps"] == 25  # RecordVideo plays it in real time
+    assert type(slow).metadata["render_fps"] == 50  # (the class's stays the default's)
+
+
+def test_compare_refuses_a_servo_named_twice() -> None:
+    with pytest.raises(SystemExit):
+        compare.parse_args(["--servos", "pid", "vbpsmc", "pid"])

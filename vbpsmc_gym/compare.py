@@ -244,8 +244,11 @@ class _Policy:
                 raise ValueError(f"policy must be one of {POLICIES} or an SB3 zip, got {policy!r}")
             self.model = PPO.load(path, device="cpu")
             # Beside the zip (train/ppo.py), or in the folder named after it (rl-zoo3).
+            # (rl-zoo3's best_model.zip and checkpoints: the one folder of statistics there.)
+            zoo = sorted(path.parent.glob("*/vecnormalize.pkl"))
             for stats in (path.with_name("vecnormalize.pkl"),
-                          path.parent / path.stem / "vecnormalize.pkl"):  # fmt: skip
+                          path.parent / path.stem / "vecnormalize.pkl",
+                          *(zoo if len(zoo) == 1 else [])):  # fmt: skip
                 if stats.is_file():
                     import pickle
 
@@ -964,6 +967,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--ray-address is for --backend ray")
     if args.policy not in POLICIES and not Path(args.policy).is_file():
         p.error(f"--policy must be one of {POLICIES} or an existing SB3 zip")
+    if len(set(args.servos)) < len(args.servos):
+        p.error("--servos must name each servo once (the episodes are paired by servo)")
     # The comparison sets these itself (its own options, and the substeps its metrics need).
     check_env_kwargs(
         p, args.env_kwargs, ("servo", "space", "speed_limit", "record_substeps"),

@@ -489,7 +489,8 @@ def write_episode_video(
         for take in takes:
             check_episode(take, fault, rows)
     rate = 1.0 / takes[0].dt
-    stride = 1 if fps is None else max(1, round(rate / fps))
+    # At most fps: every k-th still, k the smallest with rate / k <= fps.
+    stride = 1 if fps is None else max(1, math.ceil(rate / fps - 1e-9))
     n_frames = None if seconds is None else math.floor(seconds * rate / stride) + 1
     stage = Stage(takes[0].model, *size)
     try:
@@ -564,8 +565,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error(why)
     if args.policy not in POLICIES and not Path(args.policy).is_file():
         p.error(f"--policy must be one of {POLICIES} or an existing SB3 zip")
-    if not isinstance(args.env_kwargs, dict):
-        p.error("--env-kwargs must be a JSON object")
+    from vbpsmc_gym.compare import check_env_kwargs, laws_for
+
+    check_env_kwargs(p, args.env_kwargs, ("servo", "space", "speed_limit", "record_substeps"),
+                     "--servos/--space/--speed-limit")  # fmt: skip
+    refused = [s for s in args.servos if s not in laws_for(args.space)]
+    if refused:
+        p.error(f"{refused} bound a point's speed in task space: not with --space {args.space}")
+    if len(set(args.servos)) < len(args.servos):
+        p.error("--servos must name each servo once")
     return args
 
 

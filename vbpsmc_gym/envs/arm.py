@@ -437,6 +437,8 @@ class VBPSMCArmEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"{timestep}"
             )
         self.dt = n_sub * timestep  # policy period [s]
+        # One frame per step: a recording (RecordVideo) plays at the control rate.
+        self.metadata = {**self.metadata, "render_fps": round(1 / self.dt)}
         self._timestep = timestep  # the default servos' T
         self._lookup_ids(model)
         if self.joint_space:
