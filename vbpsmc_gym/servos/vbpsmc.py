@@ -11,11 +11,8 @@ from vbpsmc_gym.servos.sat import scaled_sat
 
 
 @njit(cache=True, inline="always")
-def vbpsmc_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
-    """One tick of eq. (28) for one vector; layouts: :data:`~vbpsmc_gym.layouts.PARAM` etc.
-
-    Rows are indexed in place: views would cost more than the arithmetic.
-    """
+def proxy_velocity(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
+    """(28a) and (28b): ``u*`` and the proxy's velocity ``u = V sat(u*/V)`` into ``out``."""
     n = p.shape[0]
     for j in range(n):
         T, H = prm[PARAM.T, j], prm[PARAM.H, j]
@@ -24,6 +21,12 @@ def vbpsmc_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
         # (28a): u*(k) = (p_d - p + H v_d + T v - ∇a(k-1)/T) / (H + T)
         out[OUT.u_star, j] = (pd[j] - p[j] + H * vd + T * v - st[STATE.da, j] / T) / (H + T)
     scaled_sat(out, OUT.u_star, prm, PARAM.V, axis, out, OUT.u)  # (28b): u(k) = V sat(u*(k)/V)
+
+
+@njit(cache=True, inline="always")
+def force_star(prm, st, p, out):  # pragma: no cover - compiled
+    """(28c): the unbounded force ``f*`` into ``out``, from ``u`` and the measured velocity."""
+    n = p.shape[0]
     for j in range(n):
         K, B, L, T = prm[PARAM.K, j], prm[PARAM.B, j], prm[PARAM.L, j], prm[PARAM.T, j]
         v = (p[j] - st[STATE.p_prev, j]) / T
@@ -33,7 +36,12 @@ def vbpsmc_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
             + (L * T + K) * st[STATE.da, j] / T
             + (L * T * T + K * T + B) * (out[OUT.u, j] - v)
         )
-    scaled_sat(out, OUT.f_star, prm, PARAM.F, axis, out, OUT.f)  # (28d): f(k) = F sat(f*(k)/F)
+
+
+@njit(cache=True, inline="always")
+def integrate(prm, st, pd, p, out):  # pragma: no cover - compiled
+    """(28e): the proxy's integral ``a`` and ``∇a`` from the bounded ``f``, and the inputs kept."""
+    n = p.shape[0]
     for j in range(n):
         K, B, L, T = prm[PARAM.K, j], prm[PARAM.B, j], prm[PARAM.L, j], prm[PARAM.T, j]
         # (28e) written as (22) plus a(k) = a(k-1) + ∇a(k): algebraically identical, and ∇a
@@ -45,6 +53,19 @@ def vbpsmc_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
         st[STATE.da, j] = da_new
         st[STATE.p_prev, j] = p[j]
         st[STATE.pd_prev, j] = pd[j]
+
+
+@njit(cache=True, inline="always")
+def vbpsmc_tick(axis, prm, st, pd, p, out):  # pragma: no cover - compiled
+    """One tick of eq. (28) for one vector; layouts: :data:`~vbpsmc_gym.layouts.PARAM` etc.
+
+    Rows are indexed in place: views would cost more than the arithmetic. The pieces
+    other than (28d) are shared with ``vbpsmc_strict``, which replaces the force bound.
+    """
+    proxy_velocity(axis, prm, st, pd, p, out)
+    force_star(prm, st, p, out)
+    scaled_sat(out, OUT.f_star, prm, PARAM.F, axis, out, OUT.f)  # (28d): f(k) = F sat(f*(k)/F)
+    integrate(prm, st, pd, p, out)
 
 
 class VBPSMC(Servo):

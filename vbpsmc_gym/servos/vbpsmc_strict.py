@@ -43,6 +43,7 @@ import vbpsmc_gym._numba_cache  # noqa: F401  (first: the kernels' cache stamps)
 from vbpsmc_gym.layouts import LAW, OUT, PARAM, STATE
 from vbpsmc_gym.servos.base import Servo, VBPSMCStrictConfig
 from vbpsmc_gym.servos.sat import scaled_sat
+from vbpsmc_gym.servos.vbpsmc import force_star, integrate, proxy_velocity
 
 
 @njit(cache=True, inline="always")
@@ -129,24 +130,13 @@ def vbpsmc_strict_tick(prm, st, pd, p, out, minv):  # pragma: no cover - compile
     ``model_scale`` is applied here).
     """
     n = p.shape[0]
-    T, H, V = prm[PARAM.T, 0], prm[PARAM.H, 0], prm[PARAM.V, 0]
-    K, B, L = prm[PARAM.K, 0], prm[PARAM.B, 0], prm[PARAM.L, 0]
-    # (28a), (28b): u* and u = V sat(u*/V), on the Euclidean norm
-    for j in range(n):
-        v = (p[j] - st[STATE.p_prev, j]) / T
-        vd = (pd[j] - st[STATE.pd_prev, j]) / T
-        out[OUT.u_star, j] = (pd[j] - p[j] + H * vd + T * v - st[STATE.da, j] / T) / (H + T)
-    scaled_sat(out, OUT.u_star, prm, PARAM.V, False, out, OUT.u)  # (28b), as VB-PSMC's
-    # (28c): f*, from u and the measured velocity v
+    T, V = prm[PARAM.T, 0], prm[PARAM.V, 0]
+    proxy_velocity(False, prm, st, pd, p, out)  # (28a), (28b), as VB-PSMC's (Euclidean norm)
+    force_star(prm, st, p, out)  # (28c), as VB-PSMC's
     speed_sq = 0.0
     for j in range(n):
         v = (p[j] - st[STATE.p_prev, j]) / T
         speed_sq += v * v
-        out[OUT.f_star, j] = (
-            L * st[STATE.a, j]
-            + (L * T + K) * st[STATE.da, j] / T
-            + (L * T * T + K * T + B) * (out[OUT.u, j] - v)
-        )
     speed = math.sqrt(speed_sq)
     # (28d'): the projection onto C(k); w = Λ̂⁻¹ v / ‖v‖, Λ̂⁻¹ = Λ⁻¹ / model_scale
     w0 = w1 = w2 = 0.0
@@ -165,15 +155,7 @@ def vbpsmc_strict_tick(prm, st, pd, p, out, minv):  # pragma: no cover - compile
         project(out, OUT.f_star, OUT.f, prm, w0 / wnorm, w1 / wnorm, w2 / wnorm, beta)
     else:  # at rest (or no inertia along v): the ball, as (28d)
         project(out, OUT.f_star, OUT.f, prm, 0.0, 0.0, 0.0, math.inf)
-    # (28e) as VB-PSMC's, with the projected f
-    for j in range(n):
-        da_new = (T * T * out[OUT.f, j] - L * T * T * st[STATE.a, j] + B * st[STATE.da, j]) / (
-            L * T * T + K * T + B
-        )
-        st[STATE.a, j] += da_new
-        st[STATE.da, j] = da_new
-        st[STATE.p_prev, j] = p[j]
-        st[STATE.pd_prev, j] = pd[j]
+    integrate(prm, st, pd, p, out)  # (28e) as VB-PSMC's, with the projected f
 
 
 class VBPSMCStrict(Servo):
