@@ -7,7 +7,6 @@ only they can read, and run every Ray test in one pytest-xdist worker (one head)
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import secrets
@@ -21,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from vbpsmc_gym import compare
-from vbpsmc_gym.distributed import Backend, local_ray_head, run_tasks
+from vbpsmc_gym.distributed import Backend, load_script, local_ray_head, run_tasks
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.xdist_group("ray")
@@ -220,11 +219,7 @@ def test_a_sweep_on_ray_trains_the_local_pools_runs(ray_head: str, tmp_path: Pat
 
 
 def _sweep_module():
-    spec = importlib.util.spec_from_file_location("vbpsmc_train_sweep", ROOT / "train" / "sweep.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_script(ROOT / "train" / "sweep.py")
 
 
 @pytest.mark.slow

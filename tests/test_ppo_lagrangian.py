@@ -4,27 +4,17 @@ the training-cost summary (``train/summarize.py``)."""
 from __future__ import annotations
 
 import csv
-import importlib.util
 import itertools
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from test_train import ROOT, _run
 
+from vbpsmc_gym.distributed import load_script
 
-def _module(name: str) -> object:
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, ROOT / "train" / f"{name}.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-lag = _module("ppo_lagrangian")
-summarize = _module("summarize")
+lag = load_script(ROOT / "train" / "ppo_lagrangian.py")
+summarize = load_script(ROOT / "train" / "summarize.py")
 
 
 @pytest.mark.parametrize("kind", ["gradient", "pid"])

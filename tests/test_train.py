@@ -154,13 +154,9 @@ def test_native_and_dummy_vec_envs_train_the_same_policy(tmp_path: Path) -> None
 
 
 def _ppo_module():
-    import importlib.util
+    from vbpsmc_gym.distributed import load_script
 
-    spec = importlib.util.spec_from_file_location("ppo_script", ROOT / "train" / "ppo.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)  # type: ignore[union-attr]
-    return module
+    return load_script(ROOT / "train" / "ppo.py")
 
 
 @pytest.mark.parametrize(
@@ -200,13 +196,10 @@ def test_ppo_eval_envs_default_and_override() -> None:
 
 def test_evaluate_passes_the_runs_env_kwargs(tmp_path: Path, monkeypatch) -> None:
     """A policy trained with other env arguments is evaluated with them, not the defaults."""
-    import importlib.util
-
     from vbpsmc_gym import compare
+    from vbpsmc_gym.distributed import load_script
 
-    spec = importlib.util.spec_from_file_location("evaluate", ROOT / "train" / "evaluate.py")
-    evaluate = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(evaluate)
+    evaluate = load_script(ROOT / "train" / "evaluate.py")
     run = tmp_path / "VBPSMCArm-v0__psmc__0"
     run.mkdir()
     (run / "model.zip").write_bytes(b"")

@@ -30,9 +30,7 @@ like any other.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,20 +38,12 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
+from vbpsmc_gym.distributed import load_script
+
 HERE = Path(__file__).resolve().parent
 
 
-def _ppo() -> Any:
-    """``train/ppo.py`` as a module (its dataclass needs its module in ``sys.modules``)."""
-    if "vbpsmc_train_ppo" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("vbpsmc_train_ppo", HERE / "ppo.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = module
-        spec.loader.exec_module(module)
-    return sys.modules["vbpsmc_train_ppo"]
-
-
-ppo = _ppo()
+ppo = load_script(HERE / "ppo.py")  # (its dataclass needs its module in sys.modules)
 MULTIPLIERS = ("gradient", "pid")
 
 

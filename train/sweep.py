@@ -44,17 +44,14 @@ from typing import Any
 import gymnasium as gym
 
 import vbpsmc_gym  # noqa: F401 - registers the envs
-from vbpsmc_gym.compare import laws_for
+from vbpsmc_gym.compare import ARM, laws_for
 from vbpsmc_gym.distributed import BACKENDS, Backend, call_script, load_script, run_tasks
-from vbpsmc_gym.faults import PRESETS, WRAPPERS
+from vbpsmc_gym.faults import fault_names
 from vbpsmc_gym.servos import SERVOS
 
 HERE = Path(__file__).resolve().parent
 #: ``train/reproduce.sh``'s deployment matrix.
 MATRIX_SERVOS = ("pid", "psmc", "vbpsmc", "pid_sat", "slew_pid", "cascade", "otg_pid")
-ARM = "VBPSMCArm-v0"
-#: Gymnasium's own envs, without a servo (their runs are named ``none``).
-UNSHIELDED = ("Reacher-v5", "Pusher-v5")
 
 
 def script(name: str) -> Any:
@@ -110,6 +107,7 @@ def plan(args: argparse.Namespace, extra: list[str]) -> list[Run]:
     common = ["--out", str(args.out), "--no-progress-bar"]
     if args.total_timesteps is not None:
         common += ["--total-timesteps", str(args.total_timesteps)]
+    unshielded = script("ppo").UNSHIELDED  # (their runs are named none: any servo will do)
     runs: list[Run] = []
     left_out = set()
     for env_id in args.env_ids:
@@ -123,7 +121,7 @@ def plan(args: argparse.Namespace, extra: list[str]) -> list[Run]:
             servo_space = space if env_id == ARM else "joint"
             for seed in args.seeds:
                 for name, servo, own in methods:
-                    if env_id not in UNSHIELDED and servo not in laws_for(servo_space):
+                    if env_id not in unshielded and servo not in laws_for(servo_space):
                         left_out.add((servo, servo_space, env_id))
                         continue
                     argv = ["--env-id", env_id, "--servo", servo, "--seed", str(seed), *own]
@@ -134,8 +132,10 @@ def plan(args: argparse.Namespace, extra: list[str]) -> list[Run]:
                     runs.append(Run(name, (*argv, *common, *extra)))
     for servo, space, env_id in sorted(left_out):
         print(f"sweep: {servo} is left out of {env_id} in {space} space (task space only)")
-    unique = {run.name(): run for run in reversed(runs)}  # the first of each name
-    return [run for run in runs if unique.get(run.name()) is run]
+    named = {}  # the first run of each name
+    for run in runs:
+        named.setdefault(run.name(), run)
+    return list(named.values())
 
 
 def complete(run_dir: Path) -> bool:
@@ -180,7 +180,7 @@ def execute(run: Run, stages: Stages) -> list[str]:
     """
     os.chdir(stages.cwd)
     args = run.args()
-    run_dir = args.out / run.name()
+    run_dir = args.out / script("ppo").run_name(args)
     fresh = stages.force or not complete(run_dir)
     if fresh and run_dir.exists():
         shutil.rmtree(run_dir)
@@ -267,7 +267,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, list[
     )
     p.add_argument("--matrix-servos", nargs="+", default=list(MATRIX_SERVOS), choices=list(SERVOS))
     p.add_argument("--matrix-faults", nargs="+", default=["none", "medium"],
-                   choices=sorted({*WRAPPERS, *PRESETS}))  # fmt: skip
+                   choices=fault_names())  # fmt: skip
     p.add_argument(
         "--matrix-episodes",
         type=int,

@@ -892,7 +892,7 @@ def write_csv(rows: list[dict[str, Any]], path: Path) -> None:
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """Command-line arguments (see the module docstring)."""
-    from vbpsmc_gym.faults import PRESETS, WRAPPERS
+    from vbpsmc_gym.faults import fault_names
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", default=ARM, choices=ENVS, help="the env (default %(default)s)")
@@ -905,7 +905,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--faults",
         nargs="+",
         default=None,
-        choices=sorted({*WRAPPERS, *PRESETS}),
+        choices=fault_names(),
         help=f"events or presets (none, easy, medium, hard); default {' '.join(DEFAULT_FAULTS)} "
         f"(on a Gymnasium env: {' '.join(PEER_DEFAULT_FAULTS)}, of {', '.join(PEER_FAULTS)})",
     )

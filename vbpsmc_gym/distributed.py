@@ -69,10 +69,15 @@ class Backend:
     def __post_init__(self) -> None:
         if self.name not in BACKENDS:
             raise ValueError(f"unknown backend {self.name!r}: one of {BACKENDS}")
-        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
-            raise ValueError(f"workers must be a positive integer, got {self.workers!r}")
+        _check_count("workers", self.workers)
         if self.ray_address is not None and self.name != "ray":
             raise ValueError("ray_address is for the ray backend")
+
+
+def _check_count(name: str, value: Any) -> None:
+    """A ``ValueError`` unless ``value`` is a positive integer (``True`` is not one)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -177,8 +182,7 @@ def run_tasks(
     Yields:
         One :class:`Outcome` per task, in the order they finish.
     """
-    if isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 1:
-        raise ValueError(f"num_cpus must be a positive integer, got {num_cpus!r}")
+    _check_count("num_cpus", num_cpus)
     batch = _Batch(fn, tuple(tasks), num_cpus, fresh_process, uses_torch)
     runner = (_ray_tasks if backend.name == "ray" else _local_tasks)(batch, backend)
     try:  # closed on every exit (an error, an interrupt, a caller that stops): no task starts
@@ -263,27 +267,26 @@ def _ray_tasks(batch: _Batch, backend: Backend) -> Iterator[Outcome]:
     except ImportError as err:
         raise RuntimeError("the ray backend needs Ray: pip install 'vbpsmc-gym[ray]'") from err
     started = not ray.is_initialized()
-    if not started:
+    if started:
+        # The workers inherit this process's environment (MUJOCO_GL, numba's cache folder).
+        init: dict[str, Any] = {"include_dashboard": False, "configure_logging": False,
+                                "runtime_env": {"env_vars": _worker_env()}}  # fmt: skip
+        if backend.ray_address is not None:
+            init["address"] = backend.ray_address
+        elif batch.num_cpus > backend.workers:
+            raise ValueError(
+                f"a task needs {batch.num_cpus} CPUs, more than the local instance's "
+                f"{backend.workers} (workers): it would wait forever"
+            )
+        else:  # a new instance, even beside a running cluster, reached at 127.0.0.1 only
+            init.update(address="local", num_cpus=backend.workers, _node_ip_address="127.0.0.1")
+        ray.init(**init)
+    else:
         warnings.warn(
             "Ray is initialised in this process already: its cluster runs the tasks "
             f"(ray_address={backend.ray_address!r} and workers={backend.workers} are not used)",
             stacklevel=3,
         )
-    elif backend.ray_address is None and batch.num_cpus > backend.workers:
-        raise ValueError(
-            f"a task needs {batch.num_cpus} CPUs, more than the local instance's "
-            f"{backend.workers} (workers): it would wait forever"
-        )
-    if started:
-        init: dict[str, Any] = {"include_dashboard": False, "configure_logging": False}
-        if backend.ray_address is None:  # a new instance, even beside a running cluster,
-            # reached at 127.0.0.1 only.
-            init.update(address="local", num_cpus=backend.workers, _node_ip_address="127.0.0.1")
-        else:
-            init["address"] = backend.ray_address
-        # The workers inherit this process's environment (MUJOCO_GL, numba's cache folder).
-        init["runtime_env"] = {"env_vars": _worker_env()}
-        ray.init(**init)
     try:
         _check_feasible(ray, batch.num_cpus)
         calls = 1 if batch.fresh_process else 0  # (0: a worker takes any number of tasks)

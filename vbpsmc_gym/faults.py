@@ -471,6 +471,11 @@ PRESETS: dict[str, list[FaultSpec]] = {
 }
 
 
+def fault_names() -> list[str]:
+    """Every event and preset by name, sorted (the command lines' choices; registered ones too)."""
+    return sorted({*WRAPPERS, *PRESETS})
+
+
 def register_event(name: str, cls: type[Event]) -> type[Event]:
     """Register an event wrapper by ``name``, for :func:`apply_faults` and ``faults=``.
 

@@ -535,10 +535,10 @@ def write_videos(
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """Command-line arguments (see the module docstring)."""
     from vbpsmc_gym.compare import PAPER_SERVOS, POLICIES, SERVO_NAMES
-    from vbpsmc_gym.faults import PRESETS, WRAPPERS
+    from vbpsmc_gym.faults import fault_names
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--fault", default="power_loss", choices=sorted({*WRAPPERS, *PRESETS}))
+    p.add_argument("--fault", default="power_loss", choices=fault_names())
     p.add_argument("--servos", nargs="+", default=list(PAPER_SERVOS), choices=SERVO_NAMES)
     p.add_argument("--policy", default="aggressive",
                    help=f"{' | '.join(POLICIES)} | path to an SB3 model zip")  # fmt: skip
